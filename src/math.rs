@@ -1,0 +1,23 @@
+//! Scalar, point and transform aliases shared by every stage, and the tolerances they use.
+//!
+//! Everything geometric is `f64` in metres. Names state their frame: `p_obj` is a point in the
+//! object's canonical frame, `obj_from_file` maps file coordinates into it.
+
+pub use nalgebra;
+
+/// The one scalar type of the geometry code.
+pub type Real = f64;
+pub type Point3 = nalgebra::Point3<Real>;
+pub type Vector3 = nalgebra::Vector3<Real>;
+pub type Matrix3 = nalgebra::Matrix3<Real>;
+pub type Matrix4 = nalgebra::Matrix4<Real>;
+pub type Isometry3 = nalgebra::Isometry3<Real>;
+pub type UnitQuaternion = nalgebra::UnitQuaternion<Real>;
+
+/// Twice a triangle's area below this (in squared file units, relative to the mesh scale) counts
+/// as degenerate.
+pub const DEGENERATE_REL_AREA: Real = 1e-14;
+
+/// The parallel-jaw gripper's maximum opening in metres (DESIGN 2.1): synthetic meshes are scaled
+/// so their smallest bounding-box dimension equals it.
+pub const GRIPPER_WIDTH: Real = 0.1;
