@@ -1,0 +1,40 @@
+//! `dexnet check`: verify the file's pages, every record and every cross-reference.
+
+use std::path::Path;
+
+use serde_json::json;
+
+use crate::pipeline::check;
+use crate::store::{Store, StoreError};
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Print one JSON document.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
+    // A file that cannot even be opened is reported as the one problem, in the same shape.
+    let report = match Store::open_verified(db) {
+        Ok(store) => check::run(&store.read()?)?,
+        Err(e @ (StoreError::Missing { .. } | StoreError::Busy { .. })) => return Err(e.into()),
+        Err(e) => check::CheckReport { objects: 0, problems: vec![e.to_string()] },
+    };
+    if args.json {
+        super::output::json(&json!({"ok": report.ok(), "objects": report.objects, "problems": report.problems}))?;
+    } else {
+        let mut t = String::new();
+        for p in &report.problems {
+            t.push_str(&format!("problem: {p}\n"));
+        }
+        t.push_str(&format!(
+            "{}: {} objects, {} problems\n",
+            if report.ok() { "ok" } else { "damaged" },
+            report.objects,
+            report.problems.len()
+        ));
+        super::output::lines(&t)?;
+    }
+    Ok(if report.ok() { 0 } else { 1 })
+}

@@ -1,0 +1,87 @@
+//! The command line: clap structs, one file per subcommand, and the only place that prints,
+//! sets exit codes or uses anyhow. Errors print once, as one sentence with its causes, on stderr.
+
+mod check;
+mod import;
+mod init;
+mod ls;
+mod migrate;
+mod output;
+mod progress;
+mod show;
+
+use std::path::PathBuf;
+
+use clap::{Parser, Subcommand};
+
+/// dexnet: a Dex-Net 1.0 dataset in one embedded database.
+#[derive(Parser, Debug)]
+#[command(name = "dexnet", version, about, long_about = None)]
+pub struct Cli {
+    /// The database file.
+    #[arg(long, global = true, env = "DEXNET_DB", default_value = "./dexnet.redb")]
+    db: PathBuf,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Create an empty database.
+    Init(init::Args),
+    /// Import mesh files or folders (OBJ, OFF, PLY, STL).
+    Import(import::Args),
+    /// List the objects.
+    Ls(ls::Args),
+    /// Show one object's metadata and stages.
+    Show(show::Args),
+    /// Verify every record and cross-reference.
+    Check(check::Args),
+    /// Upgrade the database to this version's schema.
+    Migrate(migrate::Args),
+}
+
+/// Parses the command line, runs the command, and returns the process exit code: 0 on success,
+/// 1 on an error, 2 on a usage error.
+pub fn run() -> i32 {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let _ = e.print();
+            return if e.use_stderr() { 2 } else { 0 };
+        }
+    };
+    // A panic is a bug, but the user still gets one sentence and exit code 1, not a backtrace.
+    std::panic::set_hook(Box::new(|_| {}));
+    let result = std::panic::catch_unwind(|| dispatch(&cli));
+    match result {
+        Ok(Ok(code)) => code,
+        Ok(Err(e)) => {
+            if output::is_broken_pipe(&e) {
+                return 0;
+            }
+            eprintln!("dexnet: {e:#}");
+            1
+        }
+        Err(panic) => {
+            let what = panic
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| panic.downcast_ref::<String>().cloned())
+                .unwrap_or_default();
+            eprintln!("dexnet: internal error while working on {}: {what}; please report it", cli.db.display());
+            1
+        }
+    }
+}
+
+fn dispatch(cli: &Cli) -> anyhow::Result<i32> {
+    match &cli.command {
+        Command::Init(a) => init::run(&cli.db, a),
+        Command::Import(a) => import::run(&cli.db, a),
+        Command::Ls(a) => ls::run(&cli.db, a),
+        Command::Show(a) => show::run(&cli.db, a),
+        Command::Check(a) => check::run(&cli.db, a),
+        Command::Migrate(a) => migrate::run(&cli.db, a),
+    }
+}

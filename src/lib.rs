@@ -1,0 +1,12 @@
+//! dexnet: a Dex-Net 1.0 grasp dataset as one embedded database.
+//!
+//! Stages, each its own module (see ARCHITECTURE.md): `mesh` (types, importers, preprocessing),
+//! `records` (the on-disk record types per schema version), `store` (redb tables, metadata,
+//! migrations), `pipeline` (jobs that read the store, run algorithms and commit), and `cli`.
+
+pub mod cli;
+pub mod math;
+pub mod mesh;
+pub mod pipeline;
+pub mod records;
+pub mod store;

@@ -1,0 +1,67 @@
+//! `check`: validate every record and every cross-reference between tables, collecting problems
+//! instead of stopping at the first.
+
+use std::collections::BTreeSet;
+
+use crate::store::{ReadTx, SCHEMA_VERSION, StoreError};
+
+/// The outcome of a check.
+#[derive(Debug, Default)]
+pub struct CheckReport {
+    pub objects: u64,
+    pub problems: Vec<String>,
+}
+
+impl CheckReport {
+    pub fn ok(&self) -> bool {
+        self.problems.is_empty()
+    }
+}
+
+/// Checks one snapshot. Only failures to read the database at all are an `Err`.
+pub fn run(r: &ReadTx) -> Result<CheckReport, StoreError> {
+    let mut rep = CheckReport::default();
+    let meta = r.meta()?;
+    if meta.schema_version != SCHEMA_VERSION {
+        rep.problems.push(format!("schema version is {}, expected {SCHEMA_VERSION}", meta.schema_version));
+    }
+    let objects = r.objects_checked()?;
+    rep.objects = objects.len() as u64;
+    let mesh_keys: BTreeSet<String> = r.mesh_keys()?.into_iter().collect();
+    let mut object_keys = BTreeSet::new();
+    for (key, rec) in objects {
+        object_keys.insert(key.clone());
+        let rec = match rec {
+            Ok(rec) => rec,
+            Err(e) => {
+                rep.problems.push(e.to_string());
+                continue;
+            }
+        };
+        if rec.generation > meta.generation {
+            rep.problems.push(format!(
+                "object {key} was written in generation {} but the database is at generation {}",
+                rec.generation, meta.generation
+            ));
+        }
+        match r.mesh(&key) {
+            Ok(Some(mesh)) => {
+                if mesh.vertices.len() as u64 != rec.stats.vertices || mesh.faces.len() as u64 != rec.stats.faces {
+                    rep.problems.push(format!(
+                        "object {key}: its mesh has {} vertices and {} faces but the record says {} and {}",
+                        mesh.vertices.len(),
+                        mesh.faces.len(),
+                        rec.stats.vertices,
+                        rec.stats.faces
+                    ));
+                }
+            }
+            Ok(None) => rep.problems.push(format!("object {key} has no mesh")),
+            Err(e) => rep.problems.push(e.to_string()),
+        }
+    }
+    for k in mesh_keys.difference(&object_keys) {
+        rep.problems.push(format!("mesh {k} belongs to no object"));
+    }
+    Ok(rep)
+}

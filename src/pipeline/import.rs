@@ -1,0 +1,150 @@
+//! The import job: discover files, parse and preprocess them in parallel, and commit each object
+//! in its own write transaction, in a deterministic order.
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+
+use rayon::prelude::*;
+
+use super::Progress;
+use super::discover::{self, Candidate, DiscoverOptions, Layout, Rejected};
+use crate::mesh::TriMesh;
+use crate::mesh::import::{self, Format};
+use crate::mesh::preprocess;
+use crate::records::v1::{MeshStats, ObjectRecord};
+use crate::store::{Store, StoreError};
+
+/// Files larger than this are refused before reading them.
+pub const MAX_FILE_BYTES: u64 = 8 << 30;
+
+#[derive(Clone, Debug)]
+pub struct ImportOptions {
+    pub layout: Layout,
+    pub discover: DiscoverOptions,
+    /// Replace an object whose key exists with different content.
+    pub replace: bool,
+}
+
+/// What an import did.
+#[derive(Debug, Default)]
+pub struct ImportReport {
+    pub imported: Vec<String>,
+    pub unchanged: Vec<String>,
+    pub failed: Vec<Rejected>,
+}
+
+enum Outcome {
+    Unchanged(String),
+    Ready(Box<(ObjectRecord, TriMesh)>),
+    Failed(Rejected),
+}
+
+/// Imports `paths` into `store`. Bad files are reported in the result and skipped; only a
+/// failure of the database itself is an `Err`.
+pub fn run(store: &Store, paths: &[PathBuf], opts: &ImportOptions, progress: &dyn Progress) -> Result<ImportReport, StoreError> {
+    let found = discover::discover(paths, opts.layout, &opts.discover);
+    let mut report = ImportReport { failed: found.rejected, ..Default::default() };
+    let existing: HashMap<String, [u8; 32]> = {
+        let r = store.read()?;
+        r.objects()?.into_iter().map(|o| (o.key, o.content_hash)).collect()
+    };
+    progress.start("importing", found.candidates.len() as u64);
+    // Work in batches so memory stays bounded by a few meshes per thread, while every commit
+    // still happens in discovery order.
+    let batch = 4 * rayon::current_num_threads().max(1);
+    for chunk in found.candidates.chunks(batch) {
+        let outcomes: Vec<Outcome> = chunk.par_iter().map(|c| prepare(c, existing.get(&c.key), opts.replace)).collect();
+        for o in outcomes {
+            match o {
+                Outcome::Unchanged(k) => report.unchanged.push(k),
+                Outcome::Failed(r) => report.failed.push(r),
+                Outcome::Ready(b) => {
+                    let (mut rec, mesh) = *b;
+                    let mut tx = store.write()?;
+                    rec.generation = tx.generation();
+                    tx.put_object(&rec, &mesh)?;
+                    tx.commit()?;
+                    report.imported.push(rec.key);
+                }
+            }
+            progress.advance(1);
+        }
+    }
+    progress.finish();
+    Ok(report)
+}
+
+fn prepare(c: &Candidate, existing: Option<&[u8; 32]>, replace: bool) -> Outcome {
+    let fail = |error: String| Outcome::Failed(Rejected { path: c.path.clone(), error });
+    let Some(format) = Format::from_path(&c.path) else {
+        return fail("not a mesh file (expected .obj, .off, .ply or .stl)".into());
+    };
+    match std::fs::metadata(&c.path) {
+        Ok(m) if m.is_dir() => return fail("is a directory, not a mesh file".into()),
+        Ok(m) if m.len() > MAX_FILE_BYTES => return fail(format!("the file is larger than {} GiB", MAX_FILE_BYTES >> 30)),
+        Ok(_) => {}
+        Err(e) => return fail(format!("cannot read it: {e}")),
+    }
+    let bytes = match std::fs::read(&c.path) {
+        Ok(b) => b,
+        Err(e) if e.kind() == std::io::ErrorKind::PermissionDenied => return fail("cannot read it: permission denied".into()),
+        Err(e) => return fail(format!("cannot read it: {e}")),
+    };
+    let hash: [u8; 32] = blake3::hash(&bytes).into();
+    match existing {
+        Some(h) if *h == hash => return Outcome::Unchanged(c.key.clone()),
+        Some(_) if !replace => {
+            return fail(format!(
+                "object {} already exists with different content; pass --replace to overwrite it",
+                c.key
+            ));
+        }
+        _ => {}
+    }
+    let parsed = match import::parse(&bytes, format) {
+        Ok(m) => m,
+        Err(e) => return fail(e.to_string()),
+    };
+    drop(bytes);
+    let can = match preprocess::canonicalize(&parsed, c.scanned) {
+        Ok(can) => can,
+        Err(e) => return fail(e.to_string()),
+    };
+    let b = can.bbox;
+    let stats = MeshStats {
+        source_vertices: parsed.vertices.len() as u64,
+        source_faces: parsed.faces.len() as u64,
+        vertices: can.mesh.vertices.len() as u64,
+        faces: can.mesh.faces.len() as u64,
+        degenerate_faces: can.clean.degenerate_faces as u64,
+        merged_vertices: can.clean.merged_vertices as u64,
+        unreferenced_vertices: can.clean.unreferenced_vertices as u64,
+        flipped_orientation: can.flipped_orientation,
+        watertight: can.watertight,
+        bbox_min: [b.min.x, b.min.y, b.min.z],
+        bbox_max: [b.max.x, b.max.y, b.max.z],
+        area: can.area,
+        volume: can.volume,
+    };
+    let mut m = [0.0; 16];
+    for r in 0..4 {
+        for col in 0..4 {
+            m[r * 4 + col] = can.obj_from_file[(r, col)];
+        }
+    }
+    let rec = ObjectRecord {
+        key: c.key.clone(),
+        dataset: c.dataset.clone(),
+        category: c.category.clone(),
+        split: c.split.clone(),
+        scanned: c.scanned,
+        source_path: c.path.display().to_string(),
+        source_format: format.name().into(),
+        content_hash: hash,
+        generation: 0,
+        obj_from_file: m,
+        scale: can.scale,
+        stats,
+    };
+    Outcome::Ready(Box::new((rec, can.mesh)))
+}

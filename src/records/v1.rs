@@ -1,0 +1,150 @@
+//! Schema version 1 records. Frozen: once released, a change here is a new module `v2` plus a
+//! migration step in `store::migrate`; `schema/v1.md` describes these bytes for other readers.
+
+use rkyv::{Archive, Deserialize, Serialize};
+
+use super::RecordError;
+use crate::math::Point3;
+use crate::mesh::TriMesh;
+
+/// The redb type name of each value table's records. Redb stores the name with the table and
+/// refuses to open it under another, so a record layout change must also change its name.
+pub const OBJECT_TYPE: &str = "dexnet.Object.v1";
+pub const MESH_TYPE: &str = "dexnet.MeshZstd.v1";
+
+/// zstd level for mesh blobs: meshes are off the hot path, level 3 is fast and about 2x smaller.
+pub const MESH_ZSTD_LEVEL: i32 = 3;
+
+/// One imported object: where it came from, how it was brought into its canonical frame, and
+/// what its preprocessed mesh looks like.
+#[derive(Archive, Serialize, Deserialize, Debug, Clone, PartialEq)]
+pub struct ObjectRecord {
+    /// Stable, human-readable key such as `kit/CeylonTea` or `psb/1298`.
+    pub key: String,
+    /// Source dataset (`psb`, `modelnet`, `ycb`, or the folder name for flat imports).
+    pub dataset: String,
+    pub category: Option<String>,
+    /// Dataset split from the source layout (`train`, `test`), when it has one.
+    pub split: Option<String>,
+    /// Scanned meshes are metric and keep their scale; synthetic ones are rescaled.
+    pub scanned: bool,
+    /// The path the file was imported from, as given on the command line joined with its
+    /// relative path (informational only; keys do not depend on it).
+    pub source_path: String,
+    /// `obj`, `off`, `ply` or `stl`.
+    pub source_format: String,
+    /// BLAKE3 of the source file's bytes: re-importing the same bytes is a no-op.
+    pub content_hash: [u8; 32],
+    /// The dataset generation of the transaction that wrote this record.
+    pub generation: u64,
+    /// Row-major 4x4 similarity transform taking source-file coordinates to the canonical frame:
+    /// `p_obj = obj_from_file * p_file` (rotation and translation, times `scale`).
+    pub obj_from_file: [f64; 16],
+    /// The uniform scale factor inside `obj_from_file` (1 for scanned meshes).
+    pub scale: f64,
+    pub stats: MeshStats,
+}
+
+/// Statistics of the source file and of the preprocessed mesh.
+#[derive(Archive, Serialize, Deserialize, Debug, Clone, PartialEq)]
+pub struct MeshStats {
+    pub source_vertices: u64,
+    pub source_faces: u64,
+    pub vertices: u64,
+    pub faces: u64,
+    /// Faces dropped as degenerate (repeated index or zero area).
+    pub degenerate_faces: u64,
+    /// Vertices removed by merging duplicate positions.
+    pub merged_vertices: u64,
+    /// Vertices removed because no face used them.
+    pub unreferenced_vertices: u64,
+    /// True when the faces were reversed so that the surface encloses positive volume.
+    pub flipped_orientation: bool,
+    pub watertight: bool,
+    /// Bounding box in the canonical frame, metres.
+    pub bbox_min: [f64; 3],
+    pub bbox_max: [f64; 3],
+    /// Surface area in square metres.
+    pub area: f64,
+    /// Enclosed volume in cubic metres, only for watertight meshes.
+    pub volume: Option<f64>,
+}
+
+/// The preprocessed mesh in the canonical frame. Stored zstd-compressed (see `MESH_TYPE`).
+#[derive(Archive, Serialize, Deserialize, Debug, Clone, PartialEq)]
+pub struct MeshRecord {
+    pub vertices: Vec<[f64; 3]>,
+    pub faces: Vec<[u32; 3]>,
+}
+
+impl MeshRecord {
+    pub fn from_mesh(mesh: &TriMesh) -> Self {
+        MeshRecord {
+            vertices: mesh.vertices.iter().map(|p| [p.x, p.y, p.z]).collect(),
+            faces: mesh.faces.clone(),
+        }
+    }
+
+    /// Converts to the domain type, checking what bytecheck cannot: indices in range and
+    /// coordinates finite.
+    pub fn into_mesh(self) -> Result<TriMesh, RecordError> {
+        let n = self.vertices.len();
+        if let Some(f) = self.faces.iter().find(|f| f.iter().any(|&i| i as usize >= n)) {
+            return Err(RecordError::Inconsistent(format!(
+                "face {f:?} refers past the last of {n} vertices"
+            )));
+        }
+        if self.vertices.iter().flatten().any(|c| !c.is_finite()) {
+            return Err(RecordError::Inconsistent("a vertex coordinate is not finite".into()));
+        }
+        let vertices = self.vertices.into_iter().map(|[x, y, z]| Point3::new(x, y, z)).collect();
+        Ok(TriMesh::new(vertices, self.faces))
+    }
+
+    /// Archived, then zstd-compressed bytes.
+    pub fn encode(&self) -> Vec<u8> {
+        let raw = super::to_bytes(self);
+        zstd::bulk::compress(&raw, MESH_ZSTD_LEVEL).expect("compressing an in-memory buffer")
+    }
+
+    /// Decompresses, validates and deserializes. Memory grows only with the data really
+    /// decompressed, and stops at `max_bytes`, so a hostile blob cannot exhaust memory.
+    pub fn decode(bytes: &[u8], max_bytes: usize) -> Result<Self, RecordError> {
+        use std::io::Read;
+        let decoder = zstd::stream::read::Decoder::new(bytes).map_err(|e| RecordError::Decompress(e.to_string()))?;
+        let mut raw = Vec::new();
+        decoder
+            .take(max_bytes as u64 + 1)
+            .read_to_end(&mut raw)
+            .map_err(|e| RecordError::Decompress(e.to_string()))?;
+        if raw.len() > max_bytes {
+            return Err(RecordError::Decompress(format!("larger than the {max_bytes}-byte limit")));
+        }
+        super::from_bytes::<MeshRecord>(&raw)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mesh_record_round_trips_and_rejects_bad_indices() {
+        let mesh = TriMesh::new(
+            vec![Point3::new(0.0, 0.0, 0.0), Point3::new(1.0, 0.0, 0.0), Point3::new(0.0, 1.0, 0.0)],
+            vec![[0, 1, 2]],
+        );
+        let bytes = MeshRecord::from_mesh(&mesh).encode();
+        let back = MeshRecord::decode(&bytes, 1 << 20).unwrap().into_mesh().unwrap();
+        assert_eq!(back, mesh);
+        let bad = MeshRecord { vertices: vec![[0.0; 3]], faces: vec![[0, 1, 2]] };
+        let err = bad.into_mesh().unwrap_err().to_string();
+        assert!(err.contains("refers past the last of 1 vertices"), "{err}");
+    }
+
+    #[test]
+    fn truncated_record_is_an_error() {
+        let bytes = MeshRecord::from_mesh(&TriMesh::default()).encode();
+        assert!(MeshRecord::decode(&bytes[..bytes.len() / 2], 1 << 20).is_err());
+    }
+}

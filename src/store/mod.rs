@@ -1,0 +1,386 @@
+//! The database: one redb file, its schema version, and typed read and write transactions.
+//!
+//! Every write goes through [`WriteTx`], which advances the dataset generation in the same
+//! transaction as the data, so a committed generation names exactly one state of the dataset.
+//! Reads go through [`ReadTx`], which validates every record it hands out.
+
+pub mod meta;
+pub mod migrate;
+pub mod tables;
+
+use std::path::{Path, PathBuf};
+
+use redb::{ReadableDatabase, ReadableTable, ReadableTableMetadata};
+
+use crate::mesh::TriMesh;
+use crate::records::{self, RecordError, v1};
+
+/// The schema version this build reads and writes.
+///
+/// Version history (each step has a note in `migrations/` and code in `store::migrate`):
+/// - 1 (dexnet 0.1.0): `meta`, `objects`, `meshes`.
+pub const SCHEMA_VERSION: u32 = 1;
+
+/// The oldest schema version `dexnet migrate` can upgrade from.
+pub const OLDEST_MIGRATABLE: u32 = 1;
+
+/// Upper bound on one decompressed mesh record (a 10-million-face mesh is about 600 MB).
+pub const MAX_MESH_BYTES: usize = 4 << 30;
+
+/// Why the database could not be opened, read or written.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum StoreError {
+    #[error("no database at {path}: run `dexnet init` to create one")]
+    Missing { path: PathBuf },
+    #[error("{path} already exists: remove it or choose another --db path")]
+    AlreadyExists { path: PathBuf },
+    #[error("database {path} is busy: another dexnet process is writing it; try again when it finishes")]
+    Busy { path: PathBuf },
+    #[error("{path} is not a dexnet database ({detail})")]
+    NotADatabase { path: PathBuf, detail: String },
+    #[error("database {path} is damaged ({detail}); run `dexnet check` for details")]
+    Damaged { path: PathBuf, detail: String },
+    #[error("database {path} has schema version {found}, this dexnet uses {current}: run `dexnet migrate` to upgrade it")]
+    UpgradeRequired { path: PathBuf, found: u32, current: u32 },
+    #[error("database {path} has schema version {found}, older than this dexnet can migrate (oldest {oldest}): upgrade it with dexnet 0.1 first")]
+    TooOld { path: PathBuf, found: u32, oldest: u32 },
+    #[error("database {path} has schema version {found}, newer than this dexnet understands ({current}): use a newer dexnet")]
+    TooNew { path: PathBuf, found: u32, current: u32 },
+    #[error("record {key:?} in table {table} is corrupt: {reason}")]
+    Corrupt { table: &'static str, key: String, reason: String },
+    #[error("database error: {0}")]
+    Db(#[from] redb::Error),
+}
+
+impl StoreError {
+    pub(crate) fn corrupt(table: &'static str, key: &str, reason: impl ToString) -> Self {
+        StoreError::Corrupt { table, key: key.to_string(), reason: reason.to_string() }
+    }
+}
+
+macro_rules! from_redb {
+    ($($t:ty),*) => {$(
+        impl From<$t> for StoreError {
+            fn from(e: $t) -> Self {
+                StoreError::Db(e.into())
+            }
+        }
+    )*};
+}
+from_redb!(redb::TransactionError, redb::TableError, redb::StorageError, redb::CommitError);
+
+/// Whether a command writes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Access {
+    /// Read-only: may run beside a writer in another process and sees its committed snapshots.
+    Read,
+    Write,
+}
+
+enum Handle {
+    Rw(redb::Database),
+    Ro(redb::ReadOnlyDatabase),
+}
+
+/// An open database file whose schema version matches this build.
+pub struct Store {
+    handle: Handle,
+    path: PathBuf,
+}
+
+/// Metadata read from the `meta` table.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct MetaInfo {
+    pub schema_version: u32,
+    pub generation: u64,
+    pub tool_version: String,
+    pub created_by: String,
+}
+
+fn builder() -> redb::Builder {
+    let mut b = redb::Database::builder();
+    // One writer, any number of read-only processes following its commits: `dexnet ls` works
+    // while a build runs.
+    b.set_concurrency_mode(redb::ConcurrencyMode::SingleWriter);
+    b
+}
+
+impl Store {
+    /// Creates a new, empty database at `path`; fails if anything is already there.
+    pub fn create(path: &Path) -> Result<Store, StoreError> {
+        if path.exists() {
+            return Err(StoreError::AlreadyExists { path: path.to_path_buf() });
+        }
+        let db = builder().create(path).map_err(|e| map_open_error(path, e))?;
+        let store = Store { handle: Handle::Rw(db), path: path.to_path_buf() };
+        let txn = store.rw()?.begin_write()?;
+        {
+            let mut m = txn.open_table(tables::META)?;
+            meta::write_u32(&mut m, meta::SCHEMA_VERSION_KEY, SCHEMA_VERSION)?;
+            meta::write_u64(&mut m, meta::GENERATION_KEY, 1)?;
+            meta::write_str(&mut m, meta::TOOL_VERSION_KEY, meta::TOOL_VERSION)?;
+            meta::write_str(&mut m, meta::CREATED_BY_KEY, meta::TOOL_VERSION)?;
+        }
+        txn.open_table(tables::OBJECTS)?;
+        txn.open_table(tables::MESHES)?;
+        txn.commit()?;
+        Ok(store)
+    }
+
+    /// Opens an existing database whose schema version is this build's.
+    pub fn open(path: &Path, access: Access) -> Result<Store, StoreError> {
+        let store = Self::open_any_version(path, access)?;
+        let found = store.read()?.meta()?.schema_version;
+        match found {
+            v if v == SCHEMA_VERSION => Ok(store),
+            v if v > SCHEMA_VERSION => Err(StoreError::TooNew { path: path.into(), found: v, current: SCHEMA_VERSION }),
+            v if v >= OLDEST_MIGRATABLE => {
+                Err(StoreError::UpgradeRequired { path: path.into(), found: v, current: SCHEMA_VERSION })
+            }
+            v => Err(StoreError::TooOld { path: path.into(), found: v, oldest: OLDEST_MIGRATABLE }),
+        }
+    }
+
+    /// Opens a database of any schema version (for `migrate` and `check`).
+    pub fn open_any_version(path: &Path, access: Access) -> Result<Store, StoreError> {
+        if !path.exists() {
+            return Err(StoreError::Missing { path: path.to_path_buf() });
+        }
+        if path.is_dir() {
+            return Err(StoreError::NotADatabase { path: path.into(), detail: "it is a directory".into() });
+        }
+        let handle = match access {
+            Access::Write => Handle::Rw(builder().open(path).map_err(|e| map_open_error(path, e))?),
+            Access::Read => match builder().open_read_only(path) {
+                Ok(db) => Handle::Ro(db),
+                // A file left by a killed writer needs the repair a writable open performs.
+                Err(redb::DatabaseError::RepairAborted) | Err(redb::DatabaseError::Storage(redb::StorageError::Corrupted(_))) => {
+                    Handle::Rw(builder().open(path).map_err(|e| map_open_error(path, e))?)
+                }
+                Err(e) => return Err(map_open_error(path, e)),
+            },
+        };
+        Self::from_handle(path, handle)
+    }
+
+    fn from_handle(path: &Path, handle: Handle) -> Result<Store, StoreError> {
+        let store = Store { handle, path: path.to_path_buf() };
+        // A redb file without our meta table is some other program's database.
+        let txn = store.begin_read()?;
+        match txn.open_table(tables::META) {
+            Ok(_) => {}
+            Err(redb::TableError::TableDoesNotExist(_)) => {
+                return Err(StoreError::NotADatabase { path: path.into(), detail: "no dexnet metadata".into() });
+            }
+            Err(e) => return Err(StoreError::Damaged { path: path.into(), detail: e.to_string() }),
+        }
+        Ok(store)
+    }
+
+    /// Opens read-only after redb has verified the checksum of every page (slow on big files;
+    /// `check` uses it), falling back to a repairing writable open for a file left by a crash.
+    pub fn open_verified(path: &Path) -> Result<Store, StoreError> {
+        if !path.exists() {
+            return Err(StoreError::Missing { path: path.to_path_buf() });
+        }
+        let mut b = builder();
+        b.set_check_integrity_on_open(true);
+        let handle = match b.open_read_only(path) {
+            Ok(db) => Handle::Ro(db),
+            Err(redb::DatabaseError::RepairAborted) => Handle::Rw(b.open(path).map_err(|e| map_open_error(path, e))?),
+            Err(redb::DatabaseError::Storage(redb::StorageError::Corrupted(c))) => {
+                return Err(StoreError::Damaged { path: path.into(), detail: c.to_string() });
+            }
+            Err(e) => return Err(map_open_error(path, e)),
+        };
+        Self::from_handle(path, handle)
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    fn rw(&self) -> Result<&redb::Database, StoreError> {
+        match &self.handle {
+            Handle::Rw(db) => Ok(db),
+            Handle::Ro(_) => Err(StoreError::Db(redb::Error::Io(std::io::Error::other(
+                "database was opened read-only",
+            )))),
+        }
+    }
+
+    fn begin_read(&self) -> Result<redb::ReadTransaction, StoreError> {
+        Ok(match &self.handle {
+            Handle::Rw(db) => db.begin_read()?,
+            Handle::Ro(db) => db.begin_read()?,
+        })
+    }
+
+    /// A consistent snapshot of the whole database.
+    pub fn read(&self) -> Result<ReadTx, StoreError> {
+        Ok(ReadTx { txn: self.begin_read()? })
+    }
+
+    /// A write transaction; its commit advances the generation.
+    pub fn write(&self) -> Result<WriteTx, StoreError> {
+        let txn = self.rw()?.begin_write()?;
+        let generation = {
+            let m = txn.open_table(tables::META)?;
+            meta::read_u64(&m, meta::GENERATION_KEY)?.unwrap_or(0) + 1
+        };
+        Ok(WriteTx { txn, generation })
+    }
+
+    /// The raw redb transaction, for migrations that read tables of older versions.
+    pub(crate) fn raw_write(&self) -> Result<redb::WriteTransaction, StoreError> {
+        Ok(self.rw()?.begin_write()?)
+    }
+}
+
+fn map_open_error(path: &Path, e: redb::DatabaseError) -> StoreError {
+    match e {
+        redb::DatabaseError::DatabaseAlreadyOpen | redb::DatabaseError::LockProtocolMismatch => {
+            StoreError::Busy { path: path.into() }
+        }
+        redb::DatabaseError::UpgradeRequired(v) => {
+            StoreError::NotADatabase { path: path.into(), detail: format!("redb file format {v} is too old") }
+        }
+        redb::DatabaseError::Storage(redb::StorageError::Io(io)) if io.kind() == std::io::ErrorKind::PermissionDenied => {
+            StoreError::Damaged { path: path.into(), detail: format!("cannot open it: {io}") }
+        }
+        redb::DatabaseError::Storage(s) => {
+            StoreError::NotADatabase { path: path.into(), detail: format!("not a readable redb file: {s}") }
+        }
+        other => StoreError::Damaged { path: path.into(), detail: other.to_string() },
+    }
+}
+
+/// A read snapshot.
+pub struct ReadTx {
+    txn: redb::ReadTransaction,
+}
+
+impl ReadTx {
+    pub fn meta(&self) -> Result<MetaInfo, StoreError> {
+        let m = self.txn.open_table(tables::META)?;
+        let schema_version = meta::read_u32(&m, meta::SCHEMA_VERSION_KEY)?
+            .ok_or_else(|| StoreError::corrupt("meta", meta::SCHEMA_VERSION_KEY, "missing"))?;
+        Ok(MetaInfo {
+            schema_version,
+            generation: meta::read_u64(&m, meta::GENERATION_KEY)?.unwrap_or(0),
+            tool_version: meta::read_string(&m, meta::TOOL_VERSION_KEY)?.unwrap_or_default(),
+            created_by: meta::read_string(&m, meta::CREATED_BY_KEY)?.unwrap_or_default(),
+        })
+    }
+
+    /// One object's record, validated.
+    pub fn object(&self, key: &str) -> Result<Option<v1::ObjectRecord>, StoreError> {
+        let t = self.txn.open_table(tables::OBJECTS)?;
+        let Some(v) = t.get(key)? else { return Ok(None) };
+        decode_object(key, v.value()).map(Some)
+    }
+
+    pub fn object_count(&self) -> Result<u64, StoreError> {
+        Ok(self.txn.open_table(tables::OBJECTS)?.len()?)
+    }
+
+    /// Every object record in key order. A record that fails validation is an error naming it.
+    pub fn objects(&self) -> Result<Vec<v1::ObjectRecord>, StoreError> {
+        let t = self.txn.open_table(tables::OBJECTS)?;
+        let mut out = Vec::with_capacity(t.len()? as usize);
+        for item in t.iter()? {
+            let (k, v) = item?;
+            out.push(decode_object(k.value(), v.value())?);
+        }
+        Ok(out)
+    }
+
+    /// Every object key, with its record's validation result (for `check`).
+    pub fn objects_checked(&self) -> Result<Vec<(String, Result<v1::ObjectRecord, StoreError>)>, StoreError> {
+        let t = self.txn.open_table(tables::OBJECTS)?;
+        let mut out = Vec::new();
+        for item in t.iter()? {
+            let (k, v) = item?;
+            out.push((k.value().to_string(), decode_object(k.value(), v.value())));
+        }
+        Ok(out)
+    }
+
+    /// Keys present in the `meshes` table.
+    pub fn mesh_keys(&self) -> Result<Vec<String>, StoreError> {
+        let t = self.txn.open_table(tables::MESHES)?;
+        let mut out = Vec::new();
+        for item in t.iter()? {
+            out.push(item?.0.value().to_string());
+        }
+        Ok(out)
+    }
+
+    /// One object's preprocessed mesh.
+    pub fn mesh(&self, key: &str) -> Result<Option<TriMesh>, StoreError> {
+        let t = self.txn.open_table(tables::MESHES)?;
+        let Some(v) = t.get(key)? else { return Ok(None) };
+        v1::MeshRecord::decode(v.value(), MAX_MESH_BYTES)
+            .and_then(v1::MeshRecord::into_mesh)
+            .map(Some)
+            .map_err(|e| StoreError::corrupt("meshes", key, e))
+    }
+
+    /// The stages this object has completed, in pipeline order.
+    pub fn stages(&self, key: &str) -> Result<Vec<&'static str>, StoreError> {
+        let mut out = Vec::new();
+        if self.txn.open_table(tables::MESHES)?.get(key)?.is_some() {
+            out.push("mesh");
+        }
+        Ok(out)
+    }
+}
+
+fn decode_object(key: &str, bytes: &[u8]) -> Result<v1::ObjectRecord, StoreError> {
+    let rec: v1::ObjectRecord = records::from_bytes(bytes).map_err(|e: RecordError| StoreError::corrupt("objects", key, e))?;
+    if rec.key != key {
+        return Err(StoreError::corrupt("objects", key, format!("record names another key {:?}", rec.key)));
+    }
+    Ok(rec)
+}
+
+/// A write transaction. Dropping it without `commit` discards everything it did.
+pub struct WriteTx {
+    txn: redb::WriteTransaction,
+    generation: u64,
+}
+
+impl WriteTx {
+    /// The generation this transaction commits as.
+    pub fn generation(&self) -> u64 {
+        self.generation
+    }
+
+    /// Inserts or replaces an object with its mesh.
+    pub fn put_object(&mut self, rec: &v1::ObjectRecord, mesh: &TriMesh) -> Result<(), StoreError> {
+        let bytes = records::to_bytes(rec);
+        self.txn.open_table(tables::OBJECTS)?.insert(rec.key.as_str(), bytes.as_slice())?;
+        let mesh_bytes = v1::MeshRecord::from_mesh(mesh).encode();
+        self.txn.open_table(tables::MESHES)?.insert(rec.key.as_str(), mesh_bytes.as_slice())?;
+        Ok(())
+    }
+
+    /// Removes an object and everything derived from it; true if it existed.
+    pub fn remove_object(&mut self, key: &str) -> Result<bool, StoreError> {
+        let existed = self.txn.open_table(tables::OBJECTS)?.remove(key)?.is_some();
+        self.txn.open_table(tables::MESHES)?.remove(key)?;
+        Ok(existed)
+    }
+
+    /// Commits the data together with the new generation and the writer's version.
+    pub fn commit(self) -> Result<u64, StoreError> {
+        {
+            let mut m = self.txn.open_table(tables::META)?;
+            meta::write_u64(&mut m, meta::GENERATION_KEY, self.generation)?;
+            meta::write_str(&mut m, meta::TOOL_VERSION_KEY, meta::TOOL_VERSION)?;
+        }
+        self.txn.commit()?;
+        Ok(self.generation)
+    }
+}

@@ -1,0 +1,79 @@
+//! Every redb table of the current schema, and the typed value wrapper that names record layouts.
+//!
+//! Keys are object keys (`&str`, e.g. `psb/1298`). Values are record bytes whose redb type name
+//! carries the record version (`dexnet.Object.v1`), so redb refuses to open a table whose records
+//! were written under another layout instead of letting us misread it.
+
+use std::fmt::Debug;
+use std::marker::PhantomData;
+
+use redb::{TableDefinition, TypeName, Value};
+
+use crate::records::v1;
+
+/// A kind of record stored as opaque, validated-on-read bytes.
+pub trait RecordKind: Debug + 'static {
+    const TYPE_NAME: &'static str;
+}
+
+/// Record bytes of kind `K`, handed out by redb as a borrowed, possibly unaligned slice.
+#[derive(Debug)]
+pub struct Rec<K: RecordKind>(PhantomData<K>);
+
+impl<K: RecordKind> Value for Rec<K> {
+    type SelfType<'a>
+        = &'a [u8]
+    where
+        Self: 'a;
+    type AsBytes<'a>
+        = &'a [u8]
+    where
+        Self: 'a;
+
+    fn fixed_width() -> Option<usize> {
+        None
+    }
+
+    fn from_bytes<'a>(data: &'a [u8]) -> &'a [u8]
+    where
+        Self: 'a,
+    {
+        data
+    }
+
+    fn as_bytes<'a, 'b: 'a>(value: &'a &'b [u8]) -> &'a [u8]
+    where
+        Self: 'b,
+    {
+        value
+    }
+
+    fn type_name() -> TypeName {
+        TypeName::new(K::TYPE_NAME)
+    }
+}
+
+#[derive(Debug)]
+pub struct ObjectV1;
+impl RecordKind for ObjectV1 {
+    const TYPE_NAME: &'static str = v1::OBJECT_TYPE;
+}
+
+#[derive(Debug)]
+pub struct MeshV1;
+impl RecordKind for MeshV1 {
+    const TYPE_NAME: &'static str = v1::MESH_TYPE;
+}
+
+/// Database-wide metadata: `schema_version`, `tool_version`, `generation`, `created_by`.
+/// Plain bytes, not rkyv, so every version of the tool can read it (layout in `schema/v1.md`).
+pub const META: TableDefinition<&str, &[u8]> = TableDefinition::new("meta");
+
+/// Object key -> `ObjectRecord` (rkyv).
+pub const OBJECTS: TableDefinition<&str, Rec<ObjectV1>> = TableDefinition::new("objects");
+
+/// Object key -> zstd-compressed `MeshRecord` (rkyv): the preprocessed mesh.
+pub const MESHES: TableDefinition<&str, Rec<MeshV1>> = TableDefinition::new("meshes");
+
+/// Names of every table of this schema version, for `check` and the schema dump.
+pub const ALL: &[&str] = &["meta", "objects", "meshes"];

@@ -1,0 +1,4 @@
+//! The integration test binary: every file under `tests/` is a module of this one binary.
+
+mod common;
+mod store;
