@@ -15,6 +15,8 @@ What it makes
                       cube_le.ply and cube_be.ply (12 triangles), cube_ascii.stl, cube_bin.stl
                       (12 triangles). All of them hold the same geometry; manifest.json there lists
                       the canonical vertices and triangles.
+  The mug is two closed shells (cup and handle) whose solids overlap inside the cup wall, so its
+  surface self-intersects there; its manifest entry says how to treat that.
 
 How to rerun
   python3 tools/make_fixtures.py       (from the repository root; Python 3.11, standard library)
@@ -256,8 +258,8 @@ def revolve_vertex_deviation(mesh, profile, n, first=0):
     worst, i = 0.0, first
     for rho, z in profile:
         for _ in range(1 if rho == 0.0 else n):
-            v = mesh.vertices[i]
-            worst = max(worst, math.hypot(math.hypot(v[0], v[1]) - rho, v[2] - z))
+            for v in (mesh.vertices[i], tuple(float(fmt(c)) for c in mesh.vertices[i])):
+                worst = max(worst, math.hypot(math.hypot(v[0], v[1]) - rho, v[2] - z))
             i += 1
     return worst
 
@@ -400,8 +402,13 @@ def sampled_max_abs(mesh, sdf, tris=None, level=12, refine_top=24, refine_level=
 
 
 def max_vertex_distance(mesh, sdf, vertex_ids=None):
+    """Over the vertices read either as float32 or as the decimals the ascii files print."""
     ids = range(len(mesh.vertices)) if vertex_ids is None else vertex_ids
-    return max(abs(sdf(mesh.vertices[i])) for i in ids)
+    worst = 0.0
+    for i in ids:
+        v = mesh.vertices[i]
+        worst = max(worst, abs(sdf(v)), abs(sdf(tuple(float(fmt(c)) for c in v))))
+    return worst
 
 
 def sphere_part_deviation(mesh, tris, centre, r):
@@ -591,7 +598,8 @@ def make_sphere(filename, kind, r, level):
     e["tessellation"] = {"kind": "icosphere", "subdivisions": level,
                          "note": "vertices on the sphere, every face inside it"}
     e["max_vertex_deviation"] = rnd(max_vertex_distance(mesh, lambda p: norm(p) - r))
-    e["max_surface_deviation"] = rnd(sphere_part_deviation(mesh, mesh.triangles(), (0.0, 0.0, 0.0), r))
+    e["max_surface_deviation"] = rnd(sphere_part_deviation(mesh, mesh.triangles(), (0.0, 0.0, 0.0), r)
+                                     + e["max_vertex_deviation"])
     e["surface_deviation_method"] = "exact: r - distance(centre, triangle), maximised over triangles"
     return e
 
@@ -613,8 +621,7 @@ def make_cylinder(filename, kind, r, h, segments, cap_rings, side_rings):
     e["tessellation"] = {"segments": segments, "cap_rings": cap_rings, "side_rings": side_rings,
                          "note": "vertices on the surface; side is an inscribed prism, caps are flat"}
     e["max_vertex_deviation"] = rnd(max_vertex_distance(mesh, sdf))
-    e["max_surface_deviation"] = rnd(max(side_part_deviation(mesh, side, r),
-                                         e["max_vertex_deviation"]))
+    e["max_surface_deviation"] = rnd(side_part_deviation(mesh, side, r) + e["max_vertex_deviation"])
     e["surface_deviation_method"] = "exact: r - min radius over side triangles = r (1 - cos(pi/segments))"
     e["sagitta"] = rnd(r * (1 - math.cos(math.pi / segments)))
     return e
@@ -647,7 +654,7 @@ def make_capsule(filename, kind, r, length, segments, cap_bands, side_bands):
     e["tessellation"] = {"segments": segments, "hemisphere_bands": cap_bands, "side_bands": side_bands,
                          "note": "latitude/longitude grid, vertices on the surface, faces inside"}
     e["max_vertex_deviation"] = rnd(max_vertex_distance(mesh, sdf))
-    e["max_surface_deviation"] = rnd(dev)
+    e["max_surface_deviation"] = rnd(dev + e["max_vertex_deviation"])
     e["surface_deviation_method"] = ("exact: hemisphere triangles r - distance(centre, triangle), "
                                      "side triangles r - min radius")
     return e
@@ -665,7 +672,7 @@ def make_torus(filename, kind, R, r, n_major, n_minor):
                          "note": "vertices on the surface; faces dip inside on the outer side and "
                                  "bulge outside (into the hole) on the inner side"}
     e["max_vertex_deviation"] = rnd(max_vertex_distance(mesh, sdf))
-    e["max_surface_deviation"] = rnd(sampled_max_abs(mesh, sdf))
+    e["max_surface_deviation"] = rnd(sampled_max_abs(mesh, sdf) + e["max_vertex_deviation"])
     e["surface_deviation_method"] = ("sampled: |sdf| on a 12-step barycentric grid on every triangle, "
                                      "60-step grid on the 24 worst")
     return e
@@ -696,7 +703,7 @@ def make_mug(filename, kind):
     for v in handle.vertices:
         rho = math.hypot(v[0], v[1])
         assert rho > ri + 0.0005, v
-    for v in handle.vertices[-2 - 12:]:  # last ring and the two cap centres
+    for v in handle.vertices[:12] + handle.vertices[-2 - 12:]:  # end rings and cap centres
         assert ri + 0.0005 < math.hypot(v[0], v[1]) < ro - 0.0005, v
     body_volume, handle_volume = body.signed_volume(), handle.signed_volume()
     assert body_volume > 0 and handle_volume > 0
@@ -712,7 +719,7 @@ def make_mug(filename, kind):
     sdf_handle = lambda p: sdf_torus(p, h_R, h_r, centre=(h_centre_x, 0.0, 0.0), axis="y")
     e = common_entry(filename, "mug", mesh, kind)
     e["parameters"] = {
-        "outer_radius": ro, "inner_radius": ri, "height": height, "bottom_thickness": bottom,
+        "outer_radius": ro, "inner_radius": rnd(ri), "height": height, "bottom_thickness": bottom,
         "profile_rho_z": [list(p) for p in profile], "profile_segments": segments,
         "handle": {"kind": "torus segment with flat end caps", "plane": "xz (y = 0)",
                    "centre": [h_centre_x, 0.0, 0.0], "major_radius": h_R, "minor_radius": h_r,
@@ -850,12 +857,16 @@ def make_meshes():
             "triangles": "faces after fan triangulation ((a,b,c,d) -> (a,b,c),(a,c,d))",
             "mesh_volume": "signed volume of the mesh as written (positive: outward normals)",
             "analytic_volume": "volume of the exact shape described by parameters",
-            "max_vertex_deviation": "max |analytic sdf| over the vertices (float32 rounding)",
-            "max_surface_deviation": "max |analytic sdf| over all points of the mesh surface. "
-                                     "The vertices lie on the analytic surface, so this also "
-                                     "bounds (to within the same order) the distance from the "
-                                     "analytic surface to the mesh; "
-                                     "|sdf_mesh(q) - sdf_analytic(q)| <= this value everywhere",
+            "bbox_min/bbox_max": "of the vertices, as the shortest decimal of the float32",
+            "max_vertex_deviation": "max |analytic sdf| over the vertices, read as float32 or as "
+                                    "the printed decimals (rounding only: vertices are placed on "
+                                    "the analytic surface)",
+            "max_surface_deviation": "max |analytic sdf| over all points of the mesh surface "
+                                     "(see surface_deviation_method), plus max_vertex_deviation "
+                                     "as a margin for the rounding of the vertices. The distance from the "
+                                     "analytic surface to the mesh is no larger (checked by "
+                                     "sampling), so |sdf_mesh(q) - sdf_analytic(q)| <= this "
+                                     "value for every q. For the mug it is given per part.",
         },
         "sdf_conventions": {
             "sign": "negative inside",

@@ -43,7 +43,7 @@ pub enum StoreError {
     Damaged { path: PathBuf, detail: String },
     #[error("database {path} has schema version {found}, this dexnet uses {current}: run `dexnet migrate` to upgrade it")]
     UpgradeRequired { path: PathBuf, found: u32, current: u32 },
-    #[error("database {path} has schema version {found}, older than this dexnet can migrate (oldest {oldest}): upgrade it with dexnet 0.1 first")]
+    #[error("database {path} has schema version {found}, older than this dexnet can migrate (oldest {oldest}): run `dexnet migrate` with an older dexnet release first")]
     TooOld { path: PathBuf, found: u32, oldest: u32 },
     #[error("database {path} has schema version {found}, newer than this dexnet understands ({current}): use a newer dexnet")]
     TooNew { path: PathBuf, found: u32, current: u32 },
