@@ -9,4 +9,5 @@ pub mod math;
 pub mod mesh;
 pub mod pipeline;
 pub mod records;
+pub mod sdf;
 pub mod store;

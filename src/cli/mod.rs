@@ -1,6 +1,7 @@
 //! The command line: clap structs, one file per subcommand, and the only place that prints,
 //! sets exit codes or uses anyhow. Errors print once, as one sentence with its causes, on stderr.
 
+mod build;
 mod check;
 mod import;
 mod init;
@@ -31,6 +32,8 @@ enum Command {
     Init(init::Args),
     /// Import mesh files or folders (OBJ, OFF, PLY, STL).
     Import(import::Args),
+    /// Compute what is missing: SDF grids (more stages follow).
+    Build(build::Args),
     /// List the objects.
     Ls(ls::Args),
     /// Show one object's metadata and stages.
@@ -79,6 +82,7 @@ fn dispatch(cli: &Cli) -> anyhow::Result<i32> {
     match &cli.command {
         Command::Init(a) => init::run(&cli.db, a),
         Command::Import(a) => import::run(&cli.db, a),
+        Command::Build(a) => build::run(&cli.db, a),
         Command::Ls(a) => ls::run(&cli.db, a),
         Command::Show(a) => show::run(&cli.db, a),
         Command::Check(a) => check::run(&cli.db, a),

@@ -63,5 +63,20 @@ pub fn run(r: &ReadTx) -> Result<CheckReport, StoreError> {
     for k in mesh_keys.difference(&object_keys) {
         rep.problems.push(format!("mesh {k} belongs to no object"));
     }
+    let sdfs = r.sdfs()?;
+    for key in sdfs.keys()? {
+        let Some(guard) = sdfs.get(&key)? else { continue };
+        match (guard.record(), r.object(&key)) {
+            (Err(e), _) => rep.problems.push(e.to_string()),
+            (Ok(_), Ok(None)) => rep.problems.push(format!("sdf {key} belongs to no object")),
+            (Ok(g), Ok(Some(o))) if g.content_hash != o.content_hash => {
+                rep.problems.push(format!("sdf {key} was computed from another version of the object"))
+            }
+            (Ok(g), _) if g.values.iter().any(|v| !v.to_native().is_finite()) => {
+                rep.problems.push(format!("sdf {key} holds a value that is not finite"))
+            }
+            _ => {}
+        }
+    }
     Ok(rep)
 }

@@ -106,13 +106,28 @@ pub fn discover(paths: &[PathBuf], layout: Layout, opts: &DiscoverOptions) -> Di
         }
         c.scanned |= opts.scanned;
     }
-    // Refuse key collisions inside one import rather than letting one file shadow another.
+    // Files that differ only by extension (`cube.obj`, `cube.off`) keep it in their keys; any
+    // other collision inside one import is refused rather than letting one file shadow another.
     let mut by_key: BTreeMap<String, Vec<usize>> = BTreeMap::new();
     for (i, c) in d.candidates.iter().enumerate() {
         by_key.entry(c.key.clone()).or_default().push(i);
     }
     let mut drop = vec![false; d.candidates.len()];
     for (key, idx) in by_key.iter().filter(|(_, v)| v.len() > 1) {
+        let with_ext: Vec<Option<String>> = idx
+            .iter()
+            .map(|&i| {
+                let ext = d.candidates[i].path.extension()?.to_str()?.to_ascii_lowercase();
+                Some(format!("{key}.{ext}"))
+            })
+            .collect();
+        let distinct: std::collections::BTreeSet<&String> = with_ext.iter().flatten().collect();
+        if distinct.len() == idx.len() && !distinct.iter().any(|k| by_key.contains_key(k.as_str())) {
+            for (&i, k) in idx.iter().zip(with_ext) {
+                d.candidates[i].key = k.unwrap_or_default();
+            }
+            continue;
+        }
         for &i in idx {
             drop[i] = true;
             let others: Vec<String> =
@@ -431,6 +446,20 @@ pub fn read_classes(path: &Path) -> Result<Classes, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn files_differing_by_extension_keep_it_in_their_keys() {
+        let dir = tempfile::tempdir().unwrap();
+        let f = dir.path().join("shapes");
+        std::fs::create_dir(&f).unwrap();
+        for n in ["cube.obj", "cube.off", "ball.stl"] {
+            std::fs::write(f.join(n), "x").unwrap();
+        }
+        let d = discover(&[f], Layout::Flat, &DiscoverOptions::default());
+        let keys: Vec<&str> = d.candidates.iter().map(|c| c.key.as_str()).collect();
+        assert_eq!(keys, ["shapes/ball", "shapes/cube.obj", "shapes/cube.off"]);
+        assert!(d.rejected.is_empty());
+    }
 
     #[test]
     fn psb_ids() {

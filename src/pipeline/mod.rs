@@ -1,6 +1,7 @@
 //! Jobs over the store: each reads what it needs, calls the algorithms, commits every unit of
 //! work in its own transaction, and reports through [`Progress`]. Nothing here prints.
 
+pub mod build;
 pub mod check;
 pub mod discover;
 pub mod import;

@@ -11,6 +11,7 @@ use crate::mesh::TriMesh;
 /// refuses to open it under another, so a record layout change must also change its name.
 pub const OBJECT_TYPE: &str = "dexnet.Object.v1";
 pub const MESH_TYPE: &str = "dexnet.MeshZstd.v1";
+pub const SDF_TYPE: &str = "dexnet.Sdf.v1";
 
 /// zstd level for mesh blobs: meshes are off the hot path, level 3 is fast and about 2x smaller.
 pub const MESH_ZSTD_LEVEL: i32 = 3;
@@ -122,6 +123,29 @@ impl MeshRecord {
         }
         super::from_bytes::<MeshRecord>(&raw)
     }
+}
+
+/// A signed distance grid, stored uncompressed so queries read it in place (zero-copy).
+///
+/// `dim`^3 values in metres, positive outside, indexed `[i][j][k]` for (x, y, z) with k fastest;
+/// voxel centre (i, j, k) is at `origin + voxel_size * (i, j, k)` in the canonical frame.
+#[derive(Archive, Serialize, Deserialize, Debug, Clone, PartialEq)]
+pub struct SdfRecord {
+    pub params: SdfParamsRecord,
+    /// The object's content hash when the grid was computed: a re-imported object is recomputed.
+    pub content_hash: [u8; 32],
+    pub origin: [f64; 3],
+    pub voxel_size: f64,
+    pub values: Vec<f32>,
+}
+
+/// The parameters that produced a grid; a build with other parameters recomputes it.
+#[derive(Archive, Serialize, Deserialize, Debug, Clone, PartialEq, Eq)]
+pub struct SdfParamsRecord {
+    pub dim: u32,
+    pub padding: u32,
+    /// Bumped whenever the SDF algorithm's output changes, so old grids are recomputed.
+    pub algorithm: u32,
 }
 
 #[cfg(test)]

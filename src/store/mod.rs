@@ -124,6 +124,7 @@ impl Store {
         }
         txn.open_table(tables::OBJECTS)?;
         txn.open_table(tables::MESHES)?;
+        txn.open_table(tables::SDFS)?;
         txn.commit()?;
         Ok(store)
     }
@@ -333,7 +334,84 @@ impl ReadTx {
         if self.txn.open_table(tables::MESHES)?.get(key)?.is_some() {
             out.push("mesh");
         }
+        if self.sdfs()?.has(key)? {
+            out.push("sdf");
+        }
         Ok(out)
+    }
+
+    /// The SDF table, for zero-copy grid reads. Keep it open while querying many grids.
+    pub fn sdfs(&self) -> Result<SdfTable, StoreError> {
+        Ok(SdfTable { table: open_optional(&self.txn, tables::SDFS)? })
+    }
+}
+
+/// Opens a table that files written before it existed may lack; such a file reads as empty.
+fn open_optional<K: redb::Key + 'static, V: redb::Value + 'static>(
+    txn: &redb::ReadTransaction,
+    def: redb::TableDefinition<K, V>,
+) -> Result<Option<redb::ReadOnlyTable<K, V>>, StoreError> {
+    match txn.open_table(def) {
+        Ok(t) => Ok(Some(t)),
+        Err(redb::TableError::TableDoesNotExist(_)) => Ok(None),
+        Err(e) => Err(e.into()),
+    }
+}
+
+/// Read access to stored grids.
+pub struct SdfTable {
+    table: Option<redb::ReadOnlyTable<&'static str, tables::Rec<tables::SdfV1>>>,
+}
+
+impl SdfTable {
+    pub fn has(&self, key: &str) -> Result<bool, StoreError> {
+        match &self.table {
+            None => Ok(false),
+            Some(t) => Ok(t.get(key)?.is_some()),
+        }
+    }
+
+    /// The stored bytes of one grid, still inside the database page cache.
+    pub fn get(&self, key: &str) -> Result<Option<SdfGuard<'_>>, StoreError> {
+        let Some(t) = &self.table else { return Ok(None) };
+        Ok(t.get(key)?.map(|guard| SdfGuard { guard, key: key.to_string() }))
+    }
+
+    /// Every stored key, in order.
+    pub fn keys(&self) -> Result<Vec<String>, StoreError> {
+        let mut out = Vec::new();
+        if let Some(t) = &self.table {
+            for item in t.iter()? {
+                out.push(item?.0.value().to_string());
+            }
+        }
+        Ok(out)
+    }
+}
+
+/// One stored grid. [`SdfGuard::record`] validates it once and hands out a borrowed view.
+pub struct SdfGuard<'t> {
+    guard: redb::AccessGuard<'t, tables::Rec<tables::SdfV1>>,
+    key: String,
+}
+
+impl SdfGuard<'_> {
+    /// The validated archived record, read in place without copying the grid.
+    pub fn record(&self) -> Result<&v1::ArchivedSdfRecord, StoreError> {
+        let rec: &v1::ArchivedSdfRecord =
+            records::access(self.guard.value()).map_err(|e| StoreError::corrupt("sdf", &self.key, e))?;
+        let dim = rec.params.dim.to_native() as usize;
+        if dim.checked_pow(3) != Some(rec.values.len()) {
+            return Err(StoreError::corrupt("sdf", &self.key, format!("{} values for a {dim}^3 grid", rec.values.len())));
+        }
+        if !(rec.voxel_size.to_native() > 0.0) || rec.origin.iter().any(|c| !c.to_native().is_finite()) {
+            return Err(StoreError::corrupt("sdf", &self.key, "voxel size or origin is not a positive finite number"));
+        }
+        Ok(rec)
+    }
+
+    pub fn len_bytes(&self) -> usize {
+        self.guard.value().len()
     }
 }
 
@@ -352,13 +430,22 @@ pub struct WriteTx {
 }
 
 impl WriteTx {
+    /// An object's record as this transaction sees it.
+    pub fn object(&self, key: &str) -> Result<Option<v1::ObjectRecord>, StoreError> {
+        let t = self.txn.open_table(tables::OBJECTS)?;
+        let Some(v) = t.get(key)? else { return Ok(None) };
+        decode_object(key, v.value()).map(Some)
+    }
+
     /// The generation this transaction commits as.
     pub fn generation(&self) -> u64 {
         self.generation
     }
 
-    /// Inserts or replaces an object with its mesh.
+    /// Inserts or replaces an object with its mesh. Anything derived from an older version of
+    /// the object is removed in the same transaction, so no stage ever describes another mesh.
     pub fn put_object(&mut self, rec: &v1::ObjectRecord, mesh: &TriMesh) -> Result<(), StoreError> {
+        self.remove_object(&rec.key)?;
         let bytes = records::to_bytes(rec);
         self.txn.open_table(tables::OBJECTS)?.insert(rec.key.as_str(), bytes.as_slice())?;
         let mesh_bytes = v1::MeshRecord::from_mesh(mesh).encode();
@@ -370,7 +457,15 @@ impl WriteTx {
     pub fn remove_object(&mut self, key: &str) -> Result<bool, StoreError> {
         let existed = self.txn.open_table(tables::OBJECTS)?.remove(key)?.is_some();
         self.txn.open_table(tables::MESHES)?.remove(key)?;
+        self.txn.open_table(tables::SDFS)?.remove(key)?;
         Ok(existed)
+    }
+
+    /// Stores an object's grid, replacing any older one.
+    pub fn put_sdf(&mut self, key: &str, rec: &v1::SdfRecord) -> Result<(), StoreError> {
+        let bytes = records::to_bytes(rec);
+        self.txn.open_table(tables::SDFS)?.insert(key, bytes.as_slice())?;
+        Ok(())
     }
 
     /// Commits the data together with the new generation and the writer's version.

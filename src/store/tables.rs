@@ -65,6 +65,12 @@ impl RecordKind for MeshV1 {
     const TYPE_NAME: &'static str = v1::MESH_TYPE;
 }
 
+#[derive(Debug)]
+pub struct SdfV1;
+impl RecordKind for SdfV1 {
+    const TYPE_NAME: &'static str = v1::SDF_TYPE;
+}
+
 /// Database-wide metadata: `schema_version`, `tool_version`, `generation`, `created_by`.
 /// Plain bytes, not rkyv, so every version of the tool can read it (layout in `schema/v1.md`).
 pub const META: TableDefinition<&str, &[u8]> = TableDefinition::new("meta");
@@ -75,5 +81,8 @@ pub const OBJECTS: TableDefinition<&str, Rec<ObjectV1>> = TableDefinition::new("
 /// Object key -> zstd-compressed `MeshRecord` (rkyv): the preprocessed mesh.
 pub const MESHES: TableDefinition<&str, Rec<MeshV1>> = TableDefinition::new("meshes");
 
-/// Names of every table of this schema version, for `check` and the schema dump.
-pub const ALL: &[&str] = &["meta", "objects", "meshes"];
+/// Object key -> `SdfRecord` (rkyv, uncompressed, read in place).
+pub const SDFS: TableDefinition<&str, Rec<SdfV1>> = TableDefinition::new("sdf");
+
+/// Names of every table of this schema version, for `check` and the schema doc test.
+pub const ALL: &[&str] = &["meta", "objects", "meshes", "sdf"];

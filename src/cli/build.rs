@@ -1,0 +1,89 @@
+//! `dexnet build`: compute every missing stage (SDF so far) for every object.
+
+use std::path::Path;
+
+use anyhow::Context;
+use serde_json::json;
+
+use crate::pipeline::build::{self, BuildOptions, Stage};
+use crate::sdf::SdfParams;
+use crate::store::{Access, Store};
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Worker threads (default: one per core).
+    #[arg(long, short = 'j')]
+    jobs: Option<usize>,
+    /// Stages to run, comma-separated (default: all).
+    #[arg(long, value_delimiter = ',', value_enum)]
+    stages: Vec<StageArg>,
+    /// SDF grid cells per axis.
+    #[arg(long, default_value_t = SdfParams::default().dim)]
+    sdf_dim: u32,
+    /// SDF padding cells on each side of the longest axis.
+    #[arg(long, default_value_t = SdfParams::default().padding)]
+    sdf_padding: u32,
+    /// Print one JSON document.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+enum StageArg {
+    Sdf,
+}
+
+impl From<StageArg> for Stage {
+    fn from(s: StageArg) -> Stage {
+        match s {
+            StageArg::Sdf => Stage::Sdf,
+        }
+    }
+}
+
+pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
+    if args.sdf_dim < 2 * args.sdf_padding + 3 {
+        anyhow::bail!("--sdf-dim {} is too small for --sdf-padding {}: it needs at least {}", args.sdf_dim, args.sdf_padding, 2 * args.sdf_padding + 3);
+    }
+    if args.sdf_dim > 1024 {
+        anyhow::bail!("--sdf-dim {} is larger than the supported 1024", args.sdf_dim);
+    }
+    let store = Store::open(db, Access::Write)?;
+    let opts = BuildOptions {
+        stages: if args.stages.is_empty() { Stage::ALL.to_vec() } else { args.stages.iter().map(|&s| s.into()).collect() },
+        sdf: SdfParams { dim: args.sdf_dim, padding: args.sdf_padding },
+    };
+    let mut pool = rayon::ThreadPoolBuilder::new();
+    if let Some(j) = args.jobs {
+        if j == 0 {
+            anyhow::bail!("--jobs must be at least 1");
+        }
+        pool = pool.num_threads(j);
+    }
+    let pool = pool.build().context("starting the worker threads")?;
+    let bar = super::progress::Bar::new(args.json);
+    let start = std::time::Instant::now();
+    let report = pool.install(|| build::run(&store, &opts, &bar))?;
+    let seconds = start.elapsed().as_secs_f64();
+    if args.json {
+        let stages: Vec<_> = report
+            .stages
+            .iter()
+            .map(|(s, done, current)| json!({"stage": s.name(), "computed": done, "up_to_date": current}))
+            .collect();
+        let failed: Vec<_> =
+            report.failed.iter().map(|f| json!({"key": f.key, "stage": f.stage.name(), "error": f.error})).collect();
+        super::output::json(&json!({"stages": stages, "failed": failed, "seconds": seconds}))?;
+    } else {
+        for f in &report.failed {
+            eprintln!("dexnet: {} failed for {}: {}", f.stage.name(), f.key, f.error);
+        }
+        let mut t = String::new();
+        for (s, done, current) in &report.stages {
+            t.push_str(&format!("{}: computed {done}, already up to date {current}\n", s.name()));
+        }
+        t.push_str(&format!("{} failed, {seconds:.1} s\n", report.failed.len()));
+        super::output::lines(&t)?;
+    }
+    Ok(if report.failed.is_empty() { 0 } else { 1 })
+}
