@@ -200,26 +200,47 @@ fn same_key_with_new_content_needs_replace() {
 #[test]
 fn killed_import_leaves_a_database_that_checks() {
     let dir = tempfile::tempdir().unwrap();
-    let db = init(dir.path());
-    let psb = shared_meshes().join("psb");
-    for (trial, delay_ms) in [150u64, 400, 900].into_iter().enumerate() {
-        let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_dexnet"))
+    let meshes = shared_meshes();
+    let spawn = |db: &Path| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_dexnet"))
             .arg("--db")
-            .arg(&db)
-            .args(["import", psb.to_str().unwrap(), "--json"])
+            .arg(db)
+            .args(["import", meshes.to_str().unwrap(), "--json"])
             .stdout(std::process::Stdio::null())
             .stderr(std::process::Stdio::null())
             .spawn()
-            .unwrap();
-        std::thread::sleep(std::time::Duration::from_millis(delay_ms));
+            .unwrap()
+    };
+    // Time one whole import, then kill others at fractions of that time.
+    let full_dir = dir.path().join("full");
+    std::fs::create_dir(&full_dir).unwrap();
+    let full_db = init(&full_dir);
+    let t0 = std::time::Instant::now();
+    assert!(spawn(&full_db).wait().unwrap().success());
+    let full = t0.elapsed();
+    let total = json(&run_dexnet(&full_db, &["ls", "--json"]))["objects"].as_array().unwrap().len();
+
+    let db = init(dir.path());
+    let mut partial = 0;
+    for (trial, frac) in [0.3, 0.6, 0.9].into_iter().enumerate() {
+        let mut child = spawn(&db);
+        std::thread::sleep(full.mul_f64(frac));
+        // While the import writes, a reader either sees a snapshot or is told the file is busy.
+        let ls = run_dexnet(&db, &["ls", "--json"]);
+        if !ls.status.success() {
+            assert!(stderr(&ls).contains("busy"), "{}", stderr(&ls));
+        }
         let _ = child.kill(); // SIGKILL
         let _ = child.wait();
         let o = run_dexnet(&db, &["check", "--json"]);
         assert_eq!(json(&o)["ok"], true, "trial {trial}: {}", stdout(&o));
+        let n = json(&run_dexnet(&db, &["ls", "--json"]))["objects"].as_array().unwrap().len();
+        partial += (n < total) as usize;
     }
+    assert!(partial > 0, "no kill landed before the import finished; the test proved nothing");
     // The resumed import completes the set.
-    let o = run_dexnet(&db, &["import", psb.to_str().unwrap(), "--json"]);
+    let o = run_dexnet(&db, &["import", meshes.to_str().unwrap(), "--json"]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
-    let ls = json(&run_dexnet(&db, &["ls", "--json"]));
-    assert_eq!(ls["objects"].as_array().unwrap().len(), 177);
+    let n = json(&run_dexnet(&db, &["ls", "--json"]))["objects"].as_array().unwrap().len();
+    assert_eq!(n, total);
 }

@@ -82,17 +82,19 @@ impl TriMesh {
         if self.faces.is_empty() {
             return false;
         }
-        let mut edges: Vec<(u32, u32)> = Vec::with_capacity(self.faces.len() * 3);
+        // Each directed edge a->b as the undirected key (min, max) with the direction in the low
+        // bit; after one sort, every undirected edge must appear exactly twice, once each way.
+        let mut edges: Vec<u64> = Vec::with_capacity(self.faces.len() * 3);
         for f in &self.faces {
             for k in 0..3 {
-                edges.push((f[k], f[(k + 1) % 3]));
+                let (a, b) = (f[k] as u64, f[(k + 1) % 3] as u64);
+                let (lo, hi, dir) = if a < b { (a, b, 0) } else { (b, a, 1) };
+                edges.push((lo << 33) | (hi << 1) | dir);
             }
         }
         edges.sort_unstable();
-        // A repeated directed edge means inconsistent orientation or a non-manifold edge.
-        if edges.windows(2).any(|w| w[0] == w[1]) {
-            return false;
-        }
-        edges.iter().all(|&(a, b)| edges.binary_search(&(b, a)).is_ok())
+        edges.len() % 2 == 0
+            && edges.chunks_exact(2).all(|p| p[0] >> 1 == p[1] >> 1 && p[0] & 1 == 0 && p[1] & 1 == 1)
     }
+
 }

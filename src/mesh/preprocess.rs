@@ -2,7 +2,7 @@
 //! rotate it into the PCA frame of its vertices, orient it, and rescale synthetic meshes to the
 //! gripper. Pure functions of the input mesh, so the same file always gives the same object.
 
-use std::collections::HashMap;
+use rustc_hash::FxHashMap;
 
 use crate::math::{GRIPPER_WIDTH, Matrix3, Matrix4, Point3, Real, Vector3};
 use crate::mesh::{Aabb, TriMesh};
@@ -34,7 +34,8 @@ pub fn clean(mesh: &TriMesh) -> Result<(TriMesh, CleanStats), PreprocessError> {
     }
     // Merge identical positions; -0.0 and 0.0 are the same position.
     let key = |p: &Point3| [p.x + 0.0, p.y + 0.0, p.z + 0.0].map(f64::to_bits);
-    let mut first_of: HashMap<[u64; 3], u32> = HashMap::with_capacity(mesh.vertices.len());
+    let mut first_of: FxHashMap<[u64; 3], u32> = FxHashMap::default();
+    first_of.reserve(mesh.vertices.len());
     let mut canon: Vec<u32> = Vec::with_capacity(mesh.vertices.len());
     for (i, p) in mesh.vertices.iter().enumerate() {
         canon.push(*first_of.entry(key(p)).or_insert(i as u32));

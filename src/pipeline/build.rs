@@ -141,6 +141,6 @@ fn build_sdf(store: &Store, opts: &BuildOptions, progress: &dyn Progress, report
     Ok(())
 }
 
-fn tx_object_hash(tx: &crate::store::WriteTx, key: &str) -> Result<Option<[u8; 32]>, StoreError> {
+fn tx_object_hash(tx: &crate::store::WriteTx<'_>, key: &str) -> Result<Option<[u8; 32]>, StoreError> {
     Ok(tx.object(key)?.map(|o| o.content_hash))
 }

@@ -8,10 +8,9 @@ use rayon::prelude::*;
 
 use super::Progress;
 use super::discover::{self, Candidate, DiscoverOptions, Layout, Rejected};
-use crate::mesh::TriMesh;
 use crate::mesh::import::{self, Format};
 use crate::mesh::preprocess;
-use crate::records::v1::{MeshStats, ObjectRecord};
+use crate::records::v1::{MeshRecord, MeshStats, ObjectRecord};
 use crate::store::{Store, StoreError};
 
 /// Files larger than this are refused before reading them.
@@ -35,7 +34,8 @@ pub struct ImportReport {
 
 enum Outcome {
     Unchanged(String),
-    Ready(Box<(ObjectRecord, TriMesh)>),
+    /// The record and the encoded mesh.
+    Ready(Box<(ObjectRecord, Vec<u8>)>),
     Failed(Rejected),
 }
 
@@ -62,7 +62,7 @@ pub fn run(store: &Store, paths: &[PathBuf], opts: &ImportOptions, progress: &dy
                     let (mut rec, mesh) = *b;
                     let mut tx = store.write()?;
                     rec.generation = tx.generation();
-                    tx.put_object(&rec, &mesh)?;
+                    tx.put_object_encoded(&rec, &mesh)?;
                     tx.commit()?;
                     report.imported.push(rec.key);
                 }
@@ -146,5 +146,5 @@ fn prepare(c: &Candidate, existing: Option<&[u8; 32]>, replace: bool) -> Outcome
         scale: can.scale,
         stats,
     };
-    Outcome::Ready(Box::new((rec, can.mesh)))
+    Outcome::Ready(Box::new((rec, MeshRecord::from_mesh(&can.mesh).encode())))
 }

@@ -13,8 +13,8 @@ pub const OBJECT_TYPE: &str = "dexnet.Object.v1";
 pub const MESH_TYPE: &str = "dexnet.MeshZstd.v1";
 pub const SDF_TYPE: &str = "dexnet.Sdf.v1";
 
-/// zstd level for mesh blobs: meshes are off the hot path, level 3 is fast and about 2x smaller.
-pub const MESH_ZSTD_LEVEL: i32 = 3;
+/// zstd level for mesh blobs: meshes are off the hot path; level 1 keeps import CPU-cheap.
+pub const MESH_ZSTD_LEVEL: i32 = 1;
 
 /// One imported object: where it came from, how it was brought into its canonical frame, and
 /// what its preprocessed mesh looks like.

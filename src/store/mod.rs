@@ -87,7 +87,14 @@ enum Handle {
 pub struct Store {
     handle: Handle,
     path: PathBuf,
+    /// When the last durable (fsynced) commit happened; see [`WriteTx::commit`].
+    last_durable: std::sync::Mutex<std::time::Instant>,
 }
+
+/// Commits are made durable (fsynced) at least this often; the ones between are atomic and
+/// isolated but live in memory until the next durable commit. A crash therefore loses at most
+/// this much finished work, and never leaves a half-written object.
+pub const DURABLE_INTERVAL: std::time::Duration = std::time::Duration::from_millis(250);
 
 /// Metadata read from the `meta` table.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -99,11 +106,11 @@ pub struct MetaInfo {
 }
 
 fn builder() -> redb::Builder {
-    let mut b = redb::Database::builder();
-    // One writer, any number of read-only processes following its commits: `dexnet ls` works
-    // while a build runs.
-    b.set_concurrency_mode(redb::ConcurrencyMode::SingleWriter);
-    b
+    // The default, exclusive-writer mode: while a process writes, other processes are refused
+    // at once (reported as "busy") instead of waiting. It is also the mode in which redb allows
+    // non-durable commits, which lets an import commit each file in its own transaction without
+    // an fsync per file.
+    redb::Database::builder()
 }
 
 impl Store {
@@ -113,7 +120,7 @@ impl Store {
             return Err(StoreError::AlreadyExists { path: path.to_path_buf() });
         }
         let db = builder().create(path).map_err(|e| map_open_error(path, e))?;
-        let store = Store { handle: Handle::Rw(db), path: path.to_path_buf() };
+        let store = Store { handle: Handle::Rw(db), path: path.to_path_buf(), last_durable: std::sync::Mutex::new(std::time::Instant::now()) };
         let txn = store.rw()?.begin_write()?;
         {
             let mut m = txn.open_table(tables::META)?;
@@ -166,7 +173,7 @@ impl Store {
     }
 
     fn from_handle(path: &Path, handle: Handle) -> Result<Store, StoreError> {
-        let store = Store { handle, path: path.to_path_buf() };
+        let store = Store { handle, path: path.to_path_buf(), last_durable: std::sync::Mutex::new(std::time::Instant::now()) };
         // A redb file without our meta table is some other program's database.
         let txn = store.begin_read()?;
         match txn.open_table(tables::META) {
@@ -224,13 +231,30 @@ impl Store {
     }
 
     /// A write transaction; its commit advances the generation.
-    pub fn write(&self) -> Result<WriteTx, StoreError> {
-        let txn = self.rw()?.begin_write()?;
+    pub fn write(&self) -> Result<WriteTx<'_>, StoreError> {
+        let mut txn = self.rw()?.begin_write()?;
+        let durable = self.last_durable.lock().map(|t| t.elapsed() >= DURABLE_INTERVAL).unwrap_or(true);
+        if !durable {
+            // Exclusive-writer mode always accepts a non-durable commit.
+            let _ = txn.set_durability(redb::Durability::None);
+        }
         let generation = {
             let m = txn.open_table(tables::META)?;
             meta::read_u64(&m, meta::GENERATION_KEY)?.unwrap_or(0) + 1
         };
-        Ok(WriteTx { txn, generation })
+        Ok(WriteTx { txn, generation, store: self, durable })
+    }
+
+    /// Makes every commit so far durable (an empty fsynced commit). Jobs call it when they
+    /// finish; dropping the store does it too.
+    pub fn sync(&self) -> Result<(), StoreError> {
+        let Handle::Rw(db) = &self.handle else { return Ok(()) };
+        let txn = db.begin_write()?;
+        txn.commit()?;
+        if let Ok(mut t) = self.last_durable.lock() {
+            *t = std::time::Instant::now();
+        }
+        Ok(())
     }
 
     /// The raw redb transaction, for migrations that read tables of older versions.
@@ -423,13 +447,21 @@ fn decode_object(key: &str, bytes: &[u8]) -> Result<v1::ObjectRecord, StoreError
     Ok(rec)
 }
 
-/// A write transaction. Dropping it without `commit` discards everything it did.
-pub struct WriteTx {
-    txn: redb::WriteTransaction,
-    generation: u64,
+impl Drop for Store {
+    fn drop(&mut self) {
+        let _ = self.sync();
+    }
 }
 
-impl WriteTx {
+/// A write transaction. Dropping it without `commit` discards everything it did.
+pub struct WriteTx<'s> {
+    txn: redb::WriteTransaction,
+    generation: u64,
+    store: &'s Store,
+    durable: bool,
+}
+
+impl WriteTx<'_> {
     /// An object's record as this transaction sees it.
     pub fn object(&self, key: &str) -> Result<Option<v1::ObjectRecord>, StoreError> {
         let t = self.txn.open_table(tables::OBJECTS)?;
@@ -445,11 +477,16 @@ impl WriteTx {
     /// Inserts or replaces an object with its mesh. Anything derived from an older version of
     /// the object is removed in the same transaction, so no stage ever describes another mesh.
     pub fn put_object(&mut self, rec: &v1::ObjectRecord, mesh: &TriMesh) -> Result<(), StoreError> {
+        self.put_object_encoded(rec, &v1::MeshRecord::from_mesh(mesh).encode())
+    }
+
+    /// [`Self::put_object`] with the mesh already encoded by [`v1::MeshRecord::encode`], so
+    /// callers can compress in parallel outside the transaction.
+    pub fn put_object_encoded(&mut self, rec: &v1::ObjectRecord, mesh_bytes: &[u8]) -> Result<(), StoreError> {
         self.remove_object(&rec.key)?;
         let bytes = records::to_bytes(rec);
         self.txn.open_table(tables::OBJECTS)?.insert(rec.key.as_str(), bytes.as_slice())?;
-        let mesh_bytes = v1::MeshRecord::from_mesh(mesh).encode();
-        self.txn.open_table(tables::MESHES)?.insert(rec.key.as_str(), mesh_bytes.as_slice())?;
+        self.txn.open_table(tables::MESHES)?.insert(rec.key.as_str(), mesh_bytes)?;
         Ok(())
     }
 
@@ -476,6 +513,11 @@ impl WriteTx {
             meta::write_str(&mut m, meta::TOOL_VERSION_KEY, meta::TOOL_VERSION)?;
         }
         self.txn.commit()?;
+        if self.durable {
+            if let Ok(mut t) = self.store.last_durable.lock() {
+                *t = std::time::Instant::now();
+            }
+        }
         Ok(self.generation)
     }
 }
