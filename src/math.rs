@@ -18,6 +18,11 @@ pub type UnitQuaternion = nalgebra::UnitQuaternion<Real>;
 /// as degenerate.
 pub const DEGENERATE_REL_AREA: Real = 1e-14;
 
-/// The parallel-jaw gripper's maximum opening in metres (DESIGN 2.1): synthetic meshes are scaled
-/// so their smallest bounding-box dimension equals it.
+/// The parallel-jaw gripper's maximum opening in metres (DESIGN 2.1, w = 0.1 m).
 pub const GRIPPER_WIDTH: Real = 0.1;
+
+/// Synthetic meshes are scaled so their smallest bounding-box side is this fraction of the
+/// gripper width. DESIGN 2.1 asks that the side "fits" the gripper; at exactly w the jaws would
+/// open onto the surface and no grasp across that side could close, so we leave 20% clearance
+/// (every grasp tilted within a mu = 0.5 friction cone across the thinnest side still fits).
+pub const SYNTHETIC_FIT: Real = 0.8;

@@ -47,11 +47,11 @@ fn every_shared_mesh_imports_with_auto_layout() {
     assert_eq!(by_key["modelnet/bathtub_0001"]["category"], "bathtub");
     let show = json(&run_dexnet(&db, &["show", "modelnet/bathtub_0001", "--json"]));
     assert_eq!(show["split"], "train");
-    // Synthetic meshes are rescaled so the smallest side is the gripper width.
+    // Synthetic meshes are rescaled so the smallest side fits the gripper (0.8 of its width).
     let e: Vec<f64> = (0..3)
         .map(|i| show["bbox"]["max"][i].as_f64().unwrap() - show["bbox"]["min"][i].as_f64().unwrap())
         .collect();
-    assert!((e[2] - 0.1).abs() < 1e-9 && e[0] >= e[1] && e[1] >= e[2], "{e:?}");
+    assert!((e[2] - 0.08).abs() < 1e-9 && e[0] >= e[1] && e[1] >= e[2], "{e:?}");
     // Scans keep their metric scale.
     let banana = json(&run_dexnet(&db, &["show", "ycb/banana", "--json"]));
     assert_eq!(banana["scale"], 1.0);

@@ -100,12 +100,12 @@ fn corrupt_records_are_errors_not_crashes() {
 #[test]
 fn schema_doc_names_every_table_and_type() {
     let doc = std::fs::read_to_string(root().join("schema/v1.md")).unwrap();
-    for (table, ty) in [("meta", "&[u8]"), ("objects", v1::OBJECT_TYPE), ("meshes", v1::MESH_TYPE), ("sdf", v1::SDF_TYPE)] {
+    for (table, ty) in [("meta", "&[u8]"), ("objects", v1::OBJECT_TYPE), ("meshes", v1::MESH_TYPE), ("sdf", v1::SDF_TYPE), ("grasps", v1::GRASPS_TYPE)] {
         assert!(store::tables::ALL.contains(&table), "{table} is not in tables::ALL");
         let row = doc.lines().find(|l| l.starts_with(&format!("| `{table}` |"))).unwrap_or_else(|| panic!("schema/v1.md has no row for table {table}"));
         assert!(row.contains(ty), "schema/v1.md row for {table} does not name {ty}: {row}");
     }
-    assert_eq!(store::tables::ALL.len(), 4, "a table was added: document it in schema/v1.md and extend this test");
+    assert_eq!(store::tables::ALL.len(), 5, "a table was added: document it in schema/v1.md and extend this test");
     assert!(doc.contains(&format!("`schema_version` | u32 LE; {}", store::SCHEMA_VERSION)));
 }
 

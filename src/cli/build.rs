@@ -6,6 +6,8 @@ use anyhow::Context;
 use serde_json::json;
 
 use crate::pipeline::build::{self, BuildOptions, Stage};
+use crate::grasp::Gripper;
+use crate::grasp::antipodal::SamplerParams;
 use crate::sdf::SdfParams;
 use crate::store::{Access, Store};
 
@@ -23,6 +25,18 @@ pub struct Args {
     /// SDF padding cells on each side of the longest axis.
     #[arg(long, default_value_t = SdfParams::default().padding)]
     sdf_padding: u32,
+    /// Grasp candidates per object (K).
+    #[arg(long, default_value_t = SamplerParams::default().num_grasps)]
+    grasps: usize,
+    /// Mean friction coefficient.
+    #[arg(long, default_value_t = SamplerParams::default().friction)]
+    friction: f64,
+    /// Gripper maximum opening, metres.
+    #[arg(long, default_value_t = crate::math::GRIPPER_WIDTH)]
+    gripper_width: f64,
+    /// Build seed: the same inputs and seed give identical records.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
     /// Print one JSON document.
     #[arg(long)]
     json: bool,
@@ -31,12 +45,14 @@ pub struct Args {
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 enum StageArg {
     Sdf,
+    Grasps,
 }
 
 impl From<StageArg> for Stage {
     fn from(s: StageArg) -> Stage {
         match s {
             StageArg::Sdf => Stage::Sdf,
+            StageArg::Grasps => Stage::Grasps,
         }
     }
 }
@@ -52,7 +68,16 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     let opts = BuildOptions {
         stages: if args.stages.is_empty() { Stage::ALL.to_vec() } else { args.stages.iter().map(|&s| s.into()).collect() },
         sdf: SdfParams { dim: args.sdf_dim, padding: args.sdf_padding },
+        gripper: Gripper { max_width: args.gripper_width },
+        sampler: SamplerParams { num_grasps: args.grasps, friction: args.friction, ..SamplerParams::default() },
+        seed: args.seed,
     };
+    if !(args.friction >= 0.0 && args.friction.is_finite()) {
+        anyhow::bail!("--friction must be a finite number at least 0, not {}", args.friction);
+    }
+    if !(args.gripper_width > 0.0 && args.gripper_width.is_finite()) {
+        anyhow::bail!("--gripper-width must be a positive number of metres, not {}", args.gripper_width);
+    }
     let mut pool = rayon::ThreadPoolBuilder::new();
     if let Some(j) = args.jobs {
         if j == 0 {

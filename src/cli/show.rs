@@ -8,6 +8,34 @@ use serde_json::json;
 use super::output::vec3;
 use crate::store::{Access, Store};
 
+/// How many grasps `show` lists.
+const TOP: usize = 5;
+
+/// Grasps best first: by P_F, then epsilon, then id; in sampling order before labelling.
+fn ranked_grasps(set: &crate::records::v1::GraspSetRecord) -> Vec<serde_json::Value> {
+    let mut idx: Vec<usize> = (0..set.grasps.len()).collect();
+    if let Some(q) = &set.quality {
+        idx.sort_by(|&a, &b| {
+            let (qa, qb) = (&q.labels[a], &q.labels[b]);
+            qb.pf.total_cmp(&qa.pf).then(qb.epsilon.total_cmp(&qa.epsilon)).then(a.cmp(&b))
+        });
+    }
+    idx.iter()
+        .map(|&i| {
+            let g = &set.grasps[i];
+            let q = set.quality.as_ref().and_then(|q| q.labels.get(i));
+            json!({
+                "id": g.id,
+                "center": vec3(&g.center),
+                "axis": vec3(&g.axis),
+                "width": g.width,
+                "pf": q.map(|q| q.pf),
+                "epsilon": q.map(|q| q.epsilon),
+            })
+        })
+        .collect()
+}
+
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// The object's key, e.g. `kit/CeylonTea`.
@@ -25,6 +53,24 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         .ok_or_else(|| anyhow!("no object {:?} in {}; `dexnet ls` lists the keys", args.key, db.display()))?;
     let stages = r.stages(&o.key)?;
     let s = &o.stats;
+    let sdfs = r.sdfs()?;
+    let sdf = match sdfs.get(&o.key)? {
+        Some(g) => {
+            let rec = g.record()?;
+            Some(json!({
+                "dim": rec.params.dim.to_native(),
+                "padding": rec.params.padding.to_native(),
+                "voxel_size": rec.voxel_size.to_native(),
+                "origin": rec.origin.iter().map(|c| c.to_native()).collect::<Vec<_>>(),
+                "bytes": g.len_bytes(),
+                "current": rec.content_hash == o.content_hash,
+            }))
+        }
+        None => None,
+    };
+    let set = r.grasps(&o.key)?;
+    let ranked = set.as_ref().map(ranked_grasps).unwrap_or_default();
+    let best_pf = ranked.first().and_then(|g| g["pf"].as_f64());
     let doc = json!({
         "key": o.key,
         "dataset": o.dataset,
@@ -44,6 +90,11 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         "volume": s.volume,
         "scale": o.scale,
         "obj_from_file": o.obj_from_file.chunks(4).map(|r| r.to_vec()).collect::<Vec<_>>(),
+        "sdf": sdf,
+        "grasps": set.as_ref().map(|s| s.grasps.len()).unwrap_or(0),
+        "grasp_shortfall": set.as_ref().and_then(|s| s.shortfall.clone()),
+        "best_pf": best_pf,
+        "top_grasps": ranked.iter().take(TOP).collect::<Vec<_>>(),
         "preprocessing": {
             "source_vertices": s.source_vertices,
             "source_faces": s.source_faces,
@@ -85,6 +136,41 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         if s.flipped_orientation { ", faces reversed" } else { "" }
     ));
     t.push_str(&format!("  stages      {}\n", stages.join(", ")));
+    if let Some(sdf) = &doc["sdf"].as_object() {
+        t.push_str(&format!(
+            "  sdf         {}^3, padding {}, voxel {:.3} mm, {:.1} MB\n",
+            sdf["dim"],
+            sdf["padding"],
+            sdf["voxel_size"].as_f64().unwrap_or(0.0) * 1e3,
+            sdf["bytes"].as_f64().unwrap_or(0.0) / 1e6
+        ));
+    }
+    if let Some(set) = &set {
+        t.push_str(&format!("  grasps      {} of {} wanted", set.grasps.len(), set.params.num_grasps));
+        if let Some(why) = &set.shortfall {
+            t.push_str(&format!(" ({why})"));
+        }
+        t.push('\n');
+        if let Some(pf) = best_pf {
+            t.push_str(&format!("  best P_F    {pf:.3}\n"));
+        }
+        for g in ranked.iter().take(TOP) {
+            let f = |v: &serde_json::Value| {
+                v.as_array().map(|a| a.iter().map(|x| format!("{:+.4}", x.as_f64().unwrap_or(0.0))).collect::<Vec<_>>().join(" ")).unwrap_or_default()
+            };
+            t.push_str(&format!(
+                "    #{:<4} center [{}] axis [{}] width {:.4} m{}\n",
+                g["id"],
+                f(&g["center"]),
+                f(&g["axis"]),
+                g["width"].as_f64().unwrap_or(0.0),
+                match g["pf"].as_f64() {
+                    Some(pf) => format!(" P_F {pf:.3} eps {:.4}", g["epsilon"].as_f64().unwrap_or(0.0)),
+                    None => String::new(),
+                }
+            ));
+        }
+    }
     super::output::lines(&t)?;
     Ok(0)
 }

@@ -4,7 +4,7 @@
 
 use rustc_hash::FxHashMap;
 
-use crate::math::{GRIPPER_WIDTH, Matrix3, Matrix4, Point3, Real, Vector3};
+use crate::math::{GRIPPER_WIDTH, Matrix3, Matrix4, Point3, Real, SYNTHETIC_FIT, Vector3};
 use crate::mesh::{Aabb, TriMesh};
 
 /// Why a mesh cannot be brought into the canonical frame.
@@ -96,7 +96,8 @@ pub struct Canonical {
 }
 
 /// Runs the whole of DESIGN 2.1 on a parsed mesh. `scanned` meshes keep their (metric) scale;
-/// others are scaled so the smallest bounding-box dimension equals the gripper width.
+/// others are scaled so the smallest bounding-box side is [`SYNTHETIC_FIT`] times the gripper
+/// width.
 pub fn canonicalize(mesh: &TriMesh, scanned: bool) -> Result<Canonical, PreprocessError> {
     let (mut mesh, clean_stats) = clean(mesh)?;
     // Cleaning keeps only faces of positive area, so the box spans at least a plane.
@@ -134,7 +135,7 @@ pub fn canonicalize(mesh: &TriMesh, scanned: bool) -> Result<Canonical, Preproce
         1.0
     } else {
         let min_extent = extent.iter().cloned().filter(|&e| e > 0.0).fold(Real::INFINITY, Real::min);
-        GRIPPER_WIDTH / min_extent
+        SYNTHETIC_FIT * GRIPPER_WIDTH / min_extent
     };
     for v in moved.iter_mut() {
         *v = Point3::from((v.coords - c1) * scale);
@@ -258,8 +259,8 @@ mod tests {
     fn synthetic_meshes_are_scaled_to_the_gripper() {
         let mesh = box_mesh(30.0, 20.0, 10.0, Matrix3::identity(), Vector3::zeros());
         let can = canonicalize(&mesh, false).unwrap();
-        assert_relative_eq!(can.scale, GRIPPER_WIDTH / 10.0, epsilon = 1e-12);
-        assert_relative_eq!(can.bbox.extent().z, GRIPPER_WIDTH, epsilon = 1e-12);
+        assert_relative_eq!(can.scale, SYNTHETIC_FIT * GRIPPER_WIDTH / 10.0, epsilon = 1e-12);
+        assert_relative_eq!(can.bbox.extent().z, SYNTHETIC_FIT * GRIPPER_WIDTH, epsilon = 1e-12);
     }
 
     #[test]

@@ -4,25 +4,34 @@
 
 use rayon::prelude::*;
 
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
 use super::Progress;
-use crate::records::v1::{SdfParamsRecord, SdfRecord};
+use crate::grasp::antipodal::{self, SamplerParams};
+use crate::grasp::Gripper;
+use crate::records::v1::{GraspParamsRecord, GraspRecord, GraspSetRecord, SdfParamsRecord, SdfRecord};
 use crate::sdf::{self, SdfParams};
 use crate::store::{Store, StoreError};
 
 /// Bump when the SDF algorithm's output changes: stored grids with another number are rebuilt.
 pub const SDF_ALGORITHM: u32 = 1;
+/// Bump when the grasp sampler's output changes.
+pub const GRASP_ALGORITHM: u32 = 1;
 
 /// The stages `build` knows, in order.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
 pub enum Stage {
     Sdf,
+    Grasps,
 }
 
 impl Stage {
-    pub const ALL: &'static [Stage] = &[Stage::Sdf];
+    pub const ALL: &'static [Stage] = &[Stage::Sdf, Stage::Grasps];
     pub fn name(self) -> &'static str {
         match self {
             Stage::Sdf => "sdf",
+            Stage::Grasps => "grasps",
         }
     }
 }
@@ -31,12 +40,35 @@ impl Stage {
 pub struct BuildOptions {
     pub stages: Vec<Stage>,
     pub sdf: SdfParams,
+    pub gripper: Gripper,
+    pub sampler: SamplerParams,
+    /// The build seed: every random stream derives from it and the object's content hash.
+    pub seed: u64,
 }
 
 impl Default for BuildOptions {
     fn default() -> Self {
-        BuildOptions { stages: Stage::ALL.to_vec(), sdf: SdfParams::default() }
+        BuildOptions {
+            stages: Stage::ALL.to_vec(),
+            sdf: SdfParams::default(),
+            gripper: Gripper::default(),
+            sampler: SamplerParams::default(),
+            seed: 0,
+        }
     }
+}
+
+/// The random stream of one object and purpose: a function of the build seed, the object's
+/// content and `purpose` only, so results do not depend on order, threads or shards.
+pub fn object_rng(seed: u64, content_hash: &[u8; 32], purpose: &str, index: u64) -> ChaCha8Rng {
+    let mut h = blake3::Hasher::new();
+    h.update(b"dexnet rng v1\0");
+    h.update(purpose.as_bytes());
+    h.update(&[0]);
+    h.update(&seed.to_le_bytes());
+    h.update(content_hash);
+    h.update(&index.to_le_bytes());
+    ChaCha8Rng::from_seed(*h.finalize().as_bytes())
 }
 
 /// One object a stage could not process.
@@ -61,6 +93,7 @@ pub fn run(store: &Store, opts: &BuildOptions, progress: &dyn Progress) -> Resul
     for &stage in Stage::ALL.iter().filter(|s| opts.stages.contains(s)) {
         match stage {
             Stage::Sdf => build_sdf(store, opts, progress, &mut report)?,
+            Stage::Grasps => build_grasps(store, opts, progress, &mut report)?,
         }
     }
     Ok(report)
@@ -143,4 +176,112 @@ fn build_sdf(store: &Store, opts: &BuildOptions, progress: &dyn Progress, report
 
 fn tx_object_hash(tx: &crate::store::WriteTx<'_>, key: &str) -> Result<Option<[u8; 32]>, StoreError> {
     Ok(tx.object(key)?.map(|o| o.content_hash))
+}
+
+fn grasp_params_record(opts: &BuildOptions) -> GraspParamsRecord {
+    GraspParamsRecord {
+        num_grasps: opts.sampler.num_grasps as u32,
+        friction: opts.sampler.friction,
+        max_width: opts.gripper.max_width,
+        min_distance: opts.sampler.min_distance,
+        attempts_per_grasp: opts.sampler.attempts_per_grasp as u32,
+        seed: opts.seed,
+        algorithm: GRASP_ALGORITHM,
+    }
+}
+
+fn build_grasps(store: &Store, opts: &BuildOptions, progress: &dyn Progress, report: &mut BuildReport) -> Result<(), StoreError> {
+    let want = grasp_params_record(opts);
+    // Objects whose grid is current and whose grasp set is missing or stale.
+    let (todo, total) = {
+        let r = store.read()?;
+        let sdfs = r.sdfs()?;
+        let mut todo = Vec::new();
+        let objects = r.objects()?;
+        for o in &objects {
+            let has_grid = match sdfs.get(&o.key)? {
+                Some(g) => g.record().is_ok_and(|rec| rec.content_hash == o.content_hash),
+                None => false,
+            };
+            if !has_grid {
+                continue; // the sdf stage reports why
+            }
+            let current = match r.grasps(&o.key) {
+                Ok(Some(set)) => set.content_hash == o.content_hash && set.params == want,
+                _ => false,
+            };
+            if !current {
+                todo.push((o.key.clone(), o.content_hash));
+            }
+        }
+        (todo, objects.len())
+    };
+    progress.start("grasps", todo.len() as u64);
+    let batch = 2 * rayon::current_num_threads().max(1);
+    let mut done = 0;
+    for chunk in todo.chunks(batch) {
+        let sets: Vec<Result<GraspSetRecord, String>> = {
+            let r = store.read()?;
+            let sdfs = r.sdfs()?;
+            let meshes = chunk.iter().map(|(k, _)| r.mesh(k)).collect::<Result<Vec<_>, _>>()?;
+            let guards = chunk.iter().map(|(k, _)| sdfs.get(k)).collect::<Result<Vec<_>, _>>()?;
+            let grids: Vec<Result<&crate::records::v1::ArchivedSdfRecord, String>> = guards
+                .iter()
+                .map(|g| match g {
+                    Some(g) => g.record().map_err(|e| e.to_string()),
+                    None => Err("no sdf".to_string()),
+                })
+                .collect();
+            chunk
+                .par_iter()
+                .zip(meshes.par_iter())
+                .zip(grids.par_iter())
+                .map(|(((key, hash), mesh), grid)| {
+                    let mesh = mesh.as_ref().ok_or_else(|| format!("object {key} has no mesh"))?;
+                    let grid = grid.as_ref().map_err(|e| e.clone())?;
+                    let view = grid.view().map_err(|e| e.to_string())?;
+                    let mut rng = object_rng(opts.seed, hash, "grasps", 0);
+                    let sampled = antipodal::sample(mesh, &view, &opts.gripper, &opts.sampler, &mut rng);
+                    Ok(GraspSetRecord {
+                        params: want.clone(),
+                        content_hash: *hash,
+                        attempts: sampled.attempts as u32,
+                        shortfall: sampled.shortfall(opts.sampler.num_grasps),
+                        grasps: sampled
+                            .grasps
+                            .iter()
+                            .enumerate()
+                            .map(|(i, g)| GraspRecord {
+                                id: i as u32,
+                                center: g.grasp.center.coords.into(),
+                                axis: g.grasp.axis.into(),
+                                width: g.width,
+                                contacts: g.contacts.map(|c| c.point.coords.into()),
+                                normals: g.contacts.map(|c| c.normal.into()),
+                                moment_arms: crate::grasp::moment_arms(&g.contacts).map(Into::into),
+                            })
+                            .collect(),
+                        quality: None,
+                    })
+                })
+                .collect()
+        };
+        for ((key, hash), set) in chunk.iter().zip(sets) {
+            match set {
+                Ok(set) => {
+                    let mut tx = store.write()?;
+                    if tx_object_hash(&tx, key)? == Some(*hash) {
+                        tx.put_grasps(key, &set)?;
+                        tx.commit()?;
+                        done += 1;
+                    }
+                }
+                Err(error) => report.failed.push(StageFailure { key: key.clone(), stage: Stage::Grasps, error }),
+            }
+            progress.advance(1);
+        }
+    }
+    progress.finish();
+    report.stages.push((Stage::Grasps, done, total - todo.len()));
+    Ok(())
 }

@@ -12,6 +12,7 @@ use crate::mesh::TriMesh;
 pub const OBJECT_TYPE: &str = "dexnet.Object.v1";
 pub const MESH_TYPE: &str = "dexnet.MeshZstd.v1";
 pub const SDF_TYPE: &str = "dexnet.Sdf.v1";
+pub const GRASPS_TYPE: &str = "dexnet.GraspSet.v1";
 
 /// zstd level for mesh blobs: meshes are off the hot path; level 1 keeps import CPU-cheap.
 pub const MESH_ZSTD_LEVEL: i32 = 1;
@@ -139,6 +140,18 @@ pub struct SdfRecord {
     pub values: Vec<f32>,
 }
 
+impl ArchivedSdfRecord {
+    /// A query view reading the archived values in place (no copy of the grid).
+    pub fn view(&self) -> Result<crate::sdf::SdfView<'_, [rkyv::primitive::ArchivedF32]>, crate::sdf::SdfError> {
+        crate::sdf::SdfView::new(
+            self.params.dim.to_native(),
+            self.origin.map(|c| c.to_native()),
+            self.voxel_size.to_native(),
+            self.values.as_slice(),
+        )
+    }
+}
+
 /// The parameters that produced a grid; a build with other parameters recomputes it.
 #[derive(Archive, Serialize, Deserialize, Debug, Clone, PartialEq, Eq)]
 pub struct SdfParamsRecord {
@@ -146,6 +159,86 @@ pub struct SdfParamsRecord {
     pub padding: u32,
     /// Bumped whenever the SDF algorithm's output changes, so old grids are recomputed.
     pub algorithm: u32,
+}
+
+/// All grasps of one object, with the parameters that made them and, once the quality stage has
+/// run, each grasp's robust force-closure label. One record, so one read gets everything.
+#[derive(Archive, Serialize, Deserialize, Debug, Clone, PartialEq)]
+pub struct GraspSetRecord {
+    pub params: GraspParamsRecord,
+    /// The object's content hash when sampled.
+    pub content_hash: [u8; 32],
+    /// Candidates drawn.
+    pub attempts: u32,
+    /// Why fewer than `params.num_grasps` were kept, when so.
+    pub shortfall: Option<String>,
+    pub grasps: Vec<GraspRecord>,
+    /// Filled by the quality stage; `None` until then.
+    pub quality: Option<QualitySetRecord>,
+}
+
+#[derive(Archive, Serialize, Deserialize, Debug, Clone, PartialEq)]
+pub struct GraspParamsRecord {
+    pub num_grasps: u32,
+    pub friction: f64,
+    pub max_width: f64,
+    pub min_distance: f64,
+    pub attempts_per_grasp: u32,
+    pub seed: u64,
+    /// Bumped whenever the sampler's output changes.
+    pub algorithm: u32,
+}
+
+/// One parallel-jaw grasp in the canonical frame (metres).
+#[derive(Archive, Serialize, Deserialize, Debug, Clone, PartialEq)]
+pub struct GraspRecord {
+    /// Stable within the set: the order in which the sampler kept it.
+    pub id: u32,
+    pub center: [f64; 3],
+    /// Unit closing axis; jaw 1 closes along +axis onto contact 1.
+    pub axis: [f64; 3],
+    /// Distance between the two contacts.
+    pub width: f64,
+    pub contacts: [[f64; 3]; 2],
+    /// Unit surface normals at the contacts, pointing into the object.
+    pub normals: [[f64; 3]; 2],
+    /// Contact positions relative to the centre of mass (the canonical origin).
+    pub moment_arms: [[f64; 3]; 2],
+}
+
+/// Robust force-closure labels of a grasp set, in grasp order.
+#[derive(Archive, Serialize, Deserialize, Debug, Clone, PartialEq)]
+pub struct QualitySetRecord {
+    pub params: QualityParamsRecord,
+    pub labels: Vec<QualityRecord>,
+}
+
+#[derive(Archive, Serialize, Deserialize, Debug, Clone, PartialEq)]
+pub struct QualityParamsRecord {
+    pub samples: u32,
+    pub friction: f64,
+    pub facets: u32,
+    pub sigma_translation: f64,
+    pub sigma_rotation: f64,
+    pub sigma_friction: f64,
+    pub torque_scale: f64,
+    pub torsional_friction: f64,
+    pub seed: u64,
+    pub algorithm: u32,
+}
+
+#[derive(Archive, Serialize, Deserialize, Debug, Clone, PartialEq)]
+pub struct QualityRecord {
+    /// Z: perturbed samples in force closure.
+    pub successes: u32,
+    /// N: perturbed samples drawn.
+    pub samples: u32,
+    /// Z / N.
+    pub pf: f64,
+    /// Ferrari-Canny L1 epsilon of the unperturbed grasp (0 when not in closure).
+    pub epsilon: f64,
+    /// Deterministic force closure of the unperturbed grasp.
+    pub closure: bool,
 }
 
 #[cfg(test)]

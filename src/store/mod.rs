@@ -132,6 +132,7 @@ impl Store {
         txn.open_table(tables::OBJECTS)?;
         txn.open_table(tables::MESHES)?;
         txn.open_table(tables::SDFS)?;
+        txn.open_table(tables::GRASPS)?;
         txn.commit()?;
         Ok(store)
     }
@@ -361,6 +362,29 @@ impl ReadTx {
         if self.sdfs()?.has(key)? {
             out.push("sdf");
         }
+        if let Some(g) = self.grasps(key)? {
+            out.push("grasps");
+            if g.quality.is_some() {
+                out.push("quality");
+            }
+        }
+        Ok(out)
+    }
+
+    /// One object's grasp set, validated and copied out.
+    pub fn grasps(&self, key: &str) -> Result<Option<v1::GraspSetRecord>, StoreError> {
+        let Some(t) = open_optional(&self.txn, tables::GRASPS)? else { return Ok(None) };
+        let Some(v) = t.get(key)? else { return Ok(None) };
+        records::from_bytes(v.value()).map(Some).map_err(|e| StoreError::corrupt("grasps", key, e))
+    }
+
+    /// Keys present in the `grasps` table.
+    pub fn grasp_keys(&self) -> Result<Vec<String>, StoreError> {
+        let Some(t) = open_optional(&self.txn, tables::GRASPS)? else { return Ok(Vec::new()) };
+        let mut out = Vec::new();
+        for item in t.iter()? {
+            out.push(item?.0.value().to_string());
+        }
         Ok(out)
     }
 
@@ -495,7 +519,15 @@ impl WriteTx<'_> {
         let existed = self.txn.open_table(tables::OBJECTS)?.remove(key)?.is_some();
         self.txn.open_table(tables::MESHES)?.remove(key)?;
         self.txn.open_table(tables::SDFS)?.remove(key)?;
+        self.txn.open_table(tables::GRASPS)?.remove(key)?;
         Ok(existed)
+    }
+
+    /// Stores an object's grasp set, replacing any older one.
+    pub fn put_grasps(&mut self, key: &str, rec: &v1::GraspSetRecord) -> Result<(), StoreError> {
+        let bytes = records::to_bytes(rec);
+        self.txn.open_table(tables::GRASPS)?.insert(key, bytes.as_slice())?;
+        Ok(())
     }
 
     /// Stores an object's grid, replacing any older one.

@@ -71,6 +71,12 @@ impl RecordKind for SdfV1 {
     const TYPE_NAME: &'static str = v1::SDF_TYPE;
 }
 
+#[derive(Debug)]
+pub struct GraspsV1;
+impl RecordKind for GraspsV1 {
+    const TYPE_NAME: &'static str = v1::GRASPS_TYPE;
+}
+
 /// Database-wide metadata: `schema_version`, `tool_version`, `generation`, `created_by`.
 /// Plain bytes, not rkyv, so every version of the tool can read it (layout in `schema/v1.md`).
 pub const META: TableDefinition<&str, &[u8]> = TableDefinition::new("meta");
@@ -84,5 +90,9 @@ pub const MESHES: TableDefinition<&str, Rec<MeshV1>> = TableDefinition::new("mes
 /// Object key -> `SdfRecord` (rkyv, uncompressed, read in place).
 pub const SDFS: TableDefinition<&str, Rec<SdfV1>> = TableDefinition::new("sdf");
 
+/// Object key -> `GraspSetRecord` (rkyv): every grasp of the object and, after the quality
+/// stage, their labels.
+pub const GRASPS: TableDefinition<&str, Rec<GraspsV1>> = TableDefinition::new("grasps");
+
 /// Names of every table of this schema version, for `check` and the schema doc test.
-pub const ALL: &[&str] = &["meta", "objects", "meshes", "sdf"];
+pub const ALL: &[&str] = &["meta", "objects", "meshes", "sdf", "grasps"];
