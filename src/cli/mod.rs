@@ -9,6 +9,7 @@ mod ls;
 mod migrate;
 mod output;
 mod progress;
+mod sdf;
 mod show;
 
 use std::path::PathBuf;
@@ -38,6 +39,8 @@ enum Command {
     Ls(ls::Args),
     /// Show one object's metadata and stages.
     Show(show::Args),
+    /// Compute the signed distance grid of a mesh file (no database needed).
+    Sdf(sdf::Args),
     /// Verify every record and cross-reference.
     Check(check::Args),
     /// Upgrade the database to this version's schema.
@@ -85,6 +88,7 @@ fn dispatch(cli: &Cli) -> anyhow::Result<i32> {
         Command::Build(a) => build::run(&cli.db, a),
         Command::Ls(a) => ls::run(&cli.db, a),
         Command::Show(a) => show::run(&cli.db, a),
+        Command::Sdf(a) => sdf::run(&cli.db, a),
         Command::Check(a) => check::run(&cli.db, a),
         Command::Migrate(a) => migrate::run(&cli.db, a),
     }
