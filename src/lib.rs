@@ -9,6 +9,7 @@ pub mod grasp;
 pub mod math;
 pub mod mesh;
 pub mod pipeline;
+pub mod quality;
 pub mod records;
 pub mod sdf;
 pub mod store;

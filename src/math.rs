@@ -26,3 +26,15 @@ pub const GRIPPER_WIDTH: Real = 0.1;
 /// open onto the surface and no grasp across that side could close, so we leave 20% clearance
 /// (every grasp tilted within a mu = 0.5 friction cone across the thinnest side still fits).
 pub const SYNTHETIC_FIT: Real = 0.8;
+
+/// The deterministic right-handed tangent basis `(t1, t2)` of the unit vector `n` (Duff et al.
+/// 2017, "Building an Orthonormal Basis, Revisited", listing 3): `t1`, `t2`, `n` are
+/// orthonormal and `t1 x t2 = n`. Friction cones and gripper frames both use it.
+pub fn tangent_basis(n: &Vector3) -> (Vector3, Vector3) {
+    let sign = 1.0_f64.copysign(n.z);
+    let a = -1.0 / (sign + n.z);
+    let b = n.x * n.y * a;
+    let t1 = Vector3::new(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x);
+    let t2 = Vector3::new(b, sign + n.y * n.y * a, -n.y);
+    (t1, t2)
+}

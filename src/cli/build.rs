@@ -34,6 +34,9 @@ pub struct Args {
     /// Gripper maximum opening, metres.
     #[arg(long, default_value_t = crate::math::GRIPPER_WIDTH)]
     gripper_width: f64,
+    /// Monte Carlo samples per grasp for P_F (N).
+    #[arg(long, default_value_t = 500)]
+    samples: usize,
     /// Build seed: the same inputs and seed give identical records.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -46,6 +49,7 @@ pub struct Args {
 enum StageArg {
     Sdf,
     Grasps,
+    Quality,
 }
 
 impl From<StageArg> for Stage {
@@ -53,6 +57,7 @@ impl From<StageArg> for Stage {
         match s {
             StageArg::Sdf => Stage::Sdf,
             StageArg::Grasps => Stage::Grasps,
+            StageArg::Quality => Stage::Quality,
         }
     }
 }
@@ -70,6 +75,7 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         sdf: SdfParams { dim: args.sdf_dim, padding: args.sdf_padding },
         gripper: Gripper { max_width: args.gripper_width },
         sampler: SamplerParams { num_grasps: args.grasps, friction: args.friction, ..SamplerParams::default() },
+        quality: crate::pipeline::build::QualityOptions { samples: args.samples, ..Default::default() },
         seed: args.seed,
     };
     if !(args.friction >= 0.0 && args.friction.is_finite()) {

@@ -5,7 +5,7 @@
 use rand::{Rng, RngExt};
 
 use super::{CloseFailure, Contact, Grasp, Gripper, close_jaws, inward_normal, is_antipodal};
-use crate::math::{Point3, Real, Vector3};
+use crate::math::{Point3, Real, Vector3, tangent_basis};
 use crate::mesh::TriMesh;
 use crate::sdf::{GridValues, SdfView};
 
@@ -164,13 +164,6 @@ pub fn cone_direction<R: Rng>(axis: &Vector3, cos_max: Real, rng: &mut R) -> Vec
     (axis * cos_t + (t1 * phi.cos() + t2 * phi.sin()) * sin_t).normalize()
 }
 
-/// A deterministic orthonormal pair perpendicular to the unit vector `n`.
-pub fn tangent_basis(n: &Vector3) -> (Vector3, Vector3) {
-    let helper = if n.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
-    let t1 = n.cross(&helper).normalize();
-    let t2 = n.cross(&t1);
-    (t1, t2)
-}
 
 /// Area-weighted uniform sampling of points on the triangles.
 struct SurfaceSampler {

@@ -35,8 +35,16 @@ pub struct Grasp {
 /// object (the direction the finger pushes).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Contact {
+    /// Contact point in metres.
     pub point: Point3,
+    /// Unit surface normal pointing into the object (the direction the finger pushes).
     pub normal: Vector3,
+}
+
+impl Contact {
+    pub fn new(point: Point3, normal: Vector3) -> Self {
+        Contact { point, normal }
+    }
 }
 
 /// Why closing the jaws found no pair of contacts.

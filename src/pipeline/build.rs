@@ -10,7 +10,13 @@ use rand_chacha::ChaCha8Rng;
 use super::Progress;
 use crate::grasp::antipodal::{self, SamplerParams};
 use crate::grasp::Gripper;
-use crate::records::v1::{GraspParamsRecord, GraspRecord, GraspSetRecord, SdfParamsRecord, SdfRecord};
+use crate::math::{Point3, Vector3};
+use crate::quality::robust::{self, RobustParams, Uncertainty};
+use crate::quality::{Contact, WrenchParams};
+use crate::records::v1::{
+    GraspParamsRecord, GraspRecord, GraspSetRecord, QualityParamsRecord, QualityRecord, QualitySetRecord, SdfParamsRecord,
+    SdfRecord,
+};
 use crate::sdf::{self, SdfParams};
 use crate::store::{Store, StoreError};
 
@@ -18,21 +24,41 @@ use crate::store::{Store, StoreError};
 pub const SDF_ALGORITHM: u32 = 1;
 /// Bump when the grasp sampler's output changes.
 pub const GRASP_ALGORITHM: u32 = 1;
+/// Bump when the robust force-closure estimate changes.
+pub const QUALITY_ALGORITHM: u32 = 1;
 
 /// The stages `build` knows, in order.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
 pub enum Stage {
     Sdf,
     Grasps,
+    Quality,
 }
 
 impl Stage {
-    pub const ALL: &'static [Stage] = &[Stage::Sdf, Stage::Grasps];
+    pub const ALL: &'static [Stage] = &[Stage::Sdf, Stage::Grasps, Stage::Quality];
     pub fn name(self) -> &'static str {
         match self {
             Stage::Sdf => "sdf",
             Stage::Grasps => "grasps",
+            Stage::Quality => "quality",
         }
+    }
+}
+
+/// Quality-stage settings; the defaults are the paper's.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct QualityOptions {
+    /// N: perturbed samples per grasp.
+    pub samples: usize,
+    pub uncertainty: Uncertainty,
+    /// l: friction cone facets.
+    pub facets: usize,
+}
+
+impl Default for QualityOptions {
+    fn default() -> Self {
+        QualityOptions { samples: 500, uncertainty: Uncertainty::default(), facets: crate::quality::DEFAULT_CONE_FACETS }
     }
 }
 
@@ -42,6 +68,7 @@ pub struct BuildOptions {
     pub sdf: SdfParams,
     pub gripper: Gripper,
     pub sampler: SamplerParams,
+    pub quality: QualityOptions,
     /// The build seed: every random stream derives from it and the object's content hash.
     pub seed: u64,
 }
@@ -53,6 +80,7 @@ impl Default for BuildOptions {
             sdf: SdfParams::default(),
             gripper: Gripper::default(),
             sampler: SamplerParams::default(),
+            quality: QualityOptions::default(),
             seed: 0,
         }
     }
@@ -94,6 +122,7 @@ pub fn run(store: &Store, opts: &BuildOptions, progress: &dyn Progress) -> Resul
         match stage {
             Stage::Sdf => build_sdf(store, opts, progress, &mut report)?,
             Stage::Grasps => build_grasps(store, opts, progress, &mut report)?,
+            Stage::Quality => build_quality(store, opts, progress, &mut report)?,
         }
     }
     Ok(report)
@@ -180,6 +209,7 @@ fn tx_object_hash(tx: &crate::store::WriteTx<'_>, key: &str) -> Result<Option<[u
 
 fn grasp_params_record(opts: &BuildOptions) -> GraspParamsRecord {
     GraspParamsRecord {
+        sdf: sdf_params_record(&opts.sdf),
         num_grasps: opts.sampler.num_grasps as u32,
         friction: opts.sampler.friction,
         max_width: opts.gripper.max_width,
@@ -283,5 +313,120 @@ fn build_grasps(store: &Store, opts: &BuildOptions, progress: &dyn Progress, rep
     }
     progress.finish();
     report.stages.push((Stage::Grasps, done, total - todo.len()));
+    Ok(())
+}
+
+fn quality_params_record(opts: &BuildOptions, torque_scale: f64, torsional: f64) -> QualityParamsRecord {
+    let u = &opts.quality.uncertainty;
+    QualityParamsRecord {
+        samples: opts.quality.samples as u32,
+        friction: opts.sampler.friction,
+        facets: opts.quality.facets as u32,
+        sigma_translation: u.sigma_translation,
+        sigma_rotation: u.sigma_rotation,
+        sigma_friction: u.sigma_friction,
+        torque_scale,
+        torsional_friction: torsional,
+        seed: opts.seed,
+        algorithm: QUALITY_ALGORITHM,
+    }
+}
+
+/// Whether stored labels were made with these options (the per-object torque scale aside).
+fn quality_current(have: &QualityParamsRecord, want: &QualityParamsRecord) -> bool {
+    QualityParamsRecord { torque_scale: 0.0, torsional_friction: 0.0, ..have.clone() }
+        == QualityParamsRecord { torque_scale: 0.0, torsional_friction: 0.0, ..want.clone() }
+}
+
+/// Labels every grasp of one object: Z of N perturbed samples, P_F, and the unperturbed grasp's
+/// closure and Ferrari-Canny epsilon. Grasps run in parallel, each on its own random stream, so
+/// the result does not depend on the thread count.
+pub fn label_grasps<V: ?Sized + crate::sdf::GridValues + Sync>(
+    view: &crate::sdf::SdfView<'_, V>,
+    set: &GraspSetRecord,
+    torque_scale: f64,
+    opts: &BuildOptions,
+) -> QualitySetRecord {
+    let wrench = WrenchParams { cone_facets: opts.quality.facets, ..WrenchParams::new(Point3::origin(), torque_scale) };
+    let params = RobustParams {
+        samples: opts.quality.samples,
+        friction: opts.sampler.friction,
+        uncertainty: opts.quality.uncertainty,
+        wrench,
+        gripper: opts.gripper,
+    };
+    let labels = set
+        .grasps
+        .par_iter()
+        .map(|g| {
+            let grasp = crate::grasp::Grasp { center: Point3::from(g.center), axis: Vector3::from(g.axis) };
+            let mut rng = object_rng(opts.seed, &set.content_hash, "quality", g.id as u64);
+            let (z, n) = robust::robust_closure(view, &grasp, &params, &mut rng);
+            let c = |i: usize| Contact::new(Point3::from(g.contacts[i]), Vector3::from(g.normals[i]));
+            let (closure, epsilon) =
+                crate::quality::grasp_closure(&c(0), &c(1), opts.sampler.friction, &wrench).unwrap_or((false, 0.0));
+            QualityRecord { successes: z, samples: n, pf: if n > 0 { z as f64 / n as f64 } else { 0.0 }, epsilon, closure }
+        })
+        .collect();
+    QualitySetRecord { params: quality_params_record(opts, torque_scale, wrench.torsion.gamma(opts.sampler.friction)), labels }
+}
+
+/// The torque scaling length of an object: the largest distance from its centre of mass (the
+/// canonical origin) to a vertex, so torques and forces are of comparable size.
+pub fn torque_scale(mesh: &crate::mesh::TriMesh) -> f64 {
+    mesh.vertices.iter().map(|v| v.coords.norm()).fold(0.0, f64::max).max(1e-6)
+}
+
+fn build_quality(store: &Store, opts: &BuildOptions, progress: &dyn Progress, report: &mut BuildReport) -> Result<(), StoreError> {
+    let want = quality_params_record(opts, 0.0, 0.0);
+    let (todo, total) = {
+        let r = store.read()?;
+        let objects = r.objects()?;
+        let mut todo = Vec::new();
+        for o in &objects {
+            if let Ok(Some(set)) = r.grasps(&o.key) {
+                let current = set.quality.as_ref().is_some_and(|q| quality_current(&q.params, &want));
+                if set.content_hash == o.content_hash && !current {
+                    todo.push(o.key.clone());
+                }
+            }
+        }
+        (todo, objects.len())
+    };
+    progress.start("quality", todo.len() as u64);
+    let mut done = 0;
+    // Objects one at a time, grasps in parallel inside each.
+    for key in &todo {
+        let labelled = {
+            let r = store.read()?;
+            let (Some(mesh), Some(mut set)) = (r.mesh(key)?, r.grasps(key)?) else { continue };
+            let sdfs = r.sdfs()?;
+            let result = match sdfs.get(key)? {
+                Some(g) => match g.record().map_err(|e| e.to_string()).and_then(|rec| rec.view().map_err(|e| e.to_string())) {
+                    Ok(view) => {
+                        set.quality = Some(label_grasps(&view, &set, torque_scale(&mesh), opts));
+                        Ok(set)
+                    }
+                    Err(e) => Err(e),
+                },
+                None => Err("no sdf".to_string()),
+            };
+            result
+        };
+        match labelled {
+            Ok(set) => {
+                let mut tx = store.write()?;
+                if tx_object_hash(&tx, key)? == Some(set.content_hash) {
+                    tx.put_grasps(key, &set)?;
+                    tx.commit()?;
+                    done += 1;
+                }
+            }
+            Err(error) => report.failed.push(StageFailure { key: key.clone(), stage: Stage::Quality, error }),
+        }
+        progress.advance(1);
+    }
+    progress.finish();
+    report.stages.push((Stage::Quality, done, total - todo.len()));
     Ok(())
 }

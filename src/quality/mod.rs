@@ -10,6 +10,7 @@
 
 pub mod ferrari_canny;
 pub mod force_closure;
+pub mod robust;
 pub mod wrench;
 
 pub use ferrari_canny::ferrari_canny_l1;

@@ -33,7 +33,7 @@
 //! `+gamma n`, then `-gamma n`. Force closure does not depend on `rho > 0` or `gamma > 0` (both
 //! only rescale generators of the wrench cone); Ferrari–Canny epsilon does.
 
-use crate::math::{Point3, Real, Vector3};
+use crate::math::{Point3, Real};
 
 /// A contact wrench: force `[0..3]`, torque divided by the torque scaling `[3..6]`.
 pub type Wrench = [Real; 6];
@@ -47,20 +47,9 @@ pub const DEFAULT_PATCH_RADIUS: Real = 0.005;
 /// Capacity of a [`WrenchSet`]: three soft contacts with 16 facets each (54) fit.
 pub const MAX_WRENCHES: usize = 64;
 
-/// One point contact on the object, in the object's frame.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Contact {
-    /// Contact point in metres.
-    pub point: Point3,
-    /// Unit surface normal pointing into the object (the direction the finger pushes).
-    pub normal: Vector3,
-}
-
-impl Contact {
-    pub fn new(point: Point3, normal: Vector3) -> Self {
-        Self { point, normal }
-    }
-}
+/// One point contact on the object, in the object's frame: the grasp module's type, which the
+/// jaw-closing search produces.
+pub use crate::grasp::Contact;
 
 /// How the torsional friction coefficient `gamma` (metres) of a soft finger is chosen.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -187,16 +176,7 @@ pub enum WrenchError {
     Capacity { capacity: usize },
 }
 
-/// The deterministic right-handed tangent basis `(t1, t2)` of the unit vector `n` (Duff et al.
-/// 2017, listing 3): `t1`, `t2`, `n` are orthonormal and `t1 x t2 = n`.
-pub fn tangent_basis(n: &Vector3) -> (Vector3, Vector3) {
-    let sign = 1.0_f64.copysign(n.z);
-    let a = -1.0 / (sign + n.z);
-    let b = n.x * n.y * a;
-    let t1 = Vector3::new(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x);
-    let t2 = Vector3::new(b, sign + n.y * n.y * a, -n.y);
-    (t1, t2)
-}
+pub use crate::math::tangent_basis;
 
 /// Calls `emit` with each wrench of one contact, in the documented order, after validating.
 fn emit_contact_wrenches(

@@ -179,6 +179,8 @@ pub struct GraspSetRecord {
 
 #[derive(Archive, Serialize, Deserialize, Debug, Clone, PartialEq)]
 pub struct GraspParamsRecord {
+    /// The grid the contacts were found on: a grid with other parameters means resampling.
+    pub sdf: SdfParamsRecord,
     pub num_grasps: u32,
     pub friction: f64,
     pub max_width: f64,
