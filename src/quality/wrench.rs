@@ -346,6 +346,7 @@ impl AsRef<[Wrench]> for WrenchSet {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::math::Vector3;
     use crate::quality::testutil::{Fixture, Rng};
     use approx::assert_relative_eq;
 
