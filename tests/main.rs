@@ -1,5 +1,6 @@
 //! The integration test binary: every file under `tests/` is a module of this one binary.
 
+mod build;
 mod common;
 mod import;
 mod schema;

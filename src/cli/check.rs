@@ -9,6 +9,10 @@ use crate::store::{Store, StoreError};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
+    /// Also print a content digest of all records: equal digests mean identical data, however
+    /// it was built (threads, shards, restarts).
+    #[arg(long)]
+    digest: bool,
     /// Print one JSON document.
     #[arg(long)]
     json: bool,
@@ -16,13 +20,24 @@ pub struct Args {
 
 pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     // A file that cannot even be opened is reported as the one problem, in the same shape.
+    let mut digest = None;
     let report = match Store::open_verified(db) {
-        Ok(store) => check::run(&store.read()?)?,
+        Ok(store) => {
+            let r = store.read()?;
+            if args.digest {
+                digest = Some(r.digest()?);
+            }
+            check::run(&r)?
+        }
         Err(e @ (StoreError::Missing { .. } | StoreError::Busy { .. })) => return Err(e.into()),
         Err(e) => check::CheckReport { objects: 0, problems: vec![e.to_string()] },
     };
     if args.json {
-        super::output::json(&json!({"ok": report.ok(), "objects": report.objects, "problems": report.problems}))?;
+        let mut doc = json!({"ok": report.ok(), "objects": report.objects, "problems": report.problems});
+        if let Some(d) = &digest {
+            doc["digest"] = json!(d);
+        }
+        super::output::json(&doc)?;
     } else {
         let mut t = String::new();
         for p in &report.problems {
@@ -34,6 +49,9 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
             report.objects,
             report.problems.len()
         ));
+        if let Some(d) = &digest {
+            t.push_str(&format!("digest {d}\n"));
+        }
         super::output::lines(&t)?;
     }
     Ok(if report.ok() { 0 } else { 1 })

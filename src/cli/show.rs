@@ -8,9 +8,6 @@ use serde_json::json;
 use super::output::vec3;
 use crate::store::{Access, Store};
 
-/// How many grasps `show` lists.
-const TOP: usize = 5;
-
 /// Grasps best first: by P_F, then epsilon, then id; in sampling order before labelling.
 fn ranked_grasps(set: &crate::records::v1::GraspSetRecord) -> Vec<serde_json::Value> {
     let mut idx: Vec<usize> = (0..set.grasps.len()).collect();
@@ -40,6 +37,9 @@ fn ranked_grasps(set: &crate::records::v1::GraspSetRecord) -> Vec<serde_json::Va
 pub struct Args {
     /// The object's key, e.g. `kit/CeylonTea`.
     key: String,
+    /// How many of the best grasps to list.
+    #[arg(long, default_value_t = 5)]
+    top: usize,
     /// Print one JSON document.
     #[arg(long)]
     json: bool,
@@ -91,10 +91,10 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         "scale": o.scale,
         "obj_from_file": o.obj_from_file.chunks(4).map(|r| r.to_vec()).collect::<Vec<_>>(),
         "sdf": sdf,
-        "grasps": set.as_ref().map(|s| s.grasps.len()).unwrap_or(0),
+        "num_grasps": set.as_ref().map(|s| s.grasps.len()).unwrap_or(0),
         "grasp_shortfall": set.as_ref().and_then(|s| s.shortfall.clone()),
         "best_pf": best_pf,
-        "top_grasps": ranked.iter().take(TOP).collect::<Vec<_>>(),
+        "grasps": ranked.iter().take(args.top).collect::<Vec<_>>(),
         "preprocessing": {
             "source_vertices": s.source_vertices,
             "source_faces": s.source_faces,
@@ -154,7 +154,7 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         if let Some(pf) = best_pf {
             t.push_str(&format!("  best P_F    {pf:.3}\n"));
         }
-        for g in ranked.iter().take(TOP) {
+        for g in ranked.iter().take(args.top) {
             let f = |v: &serde_json::Value| {
                 v.as_array().map(|a| a.iter().map(|x| format!("{:+.4}", x.as_f64().unwrap_or(0.0))).collect::<Vec<_>>().join(" ")).unwrap_or_default()
             };

@@ -78,5 +78,41 @@ pub fn run(r: &ReadTx) -> Result<CheckReport, StoreError> {
             _ => {}
         }
     }
+    for key in r.grasp_keys()? {
+        let set = match r.grasps(&key) {
+            Ok(Some(set)) => set,
+            Ok(None) => continue,
+            Err(e) => {
+                rep.problems.push(e.to_string());
+                continue;
+            }
+        };
+        match r.object(&key) {
+            Ok(None) => rep.problems.push(format!("grasps {key} belong to no object")),
+            Ok(Some(o)) if o.content_hash != set.content_hash => {
+                rep.problems.push(format!("grasps {key} were sampled from another version of the object"))
+            }
+            _ => {}
+        }
+        if set.grasps.iter().enumerate().any(|(i, g)| g.id as usize != i) {
+            rep.problems.push(format!("grasps {key}: ids are not 0..{}", set.grasps.len()));
+        }
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        if set.grasps.iter().any(|g| !finite(&g.center) || !finite(&g.axis) || !(g.width.is_finite())) {
+            rep.problems.push(format!("grasps {key}: a grasp holds a value that is not finite"));
+        }
+        if let Some(q) = &set.quality {
+            if q.labels.len() != set.grasps.len() {
+                rep.problems.push(format!(
+                    "grasps {key}: {} quality labels for {} grasps",
+                    q.labels.len(),
+                    set.grasps.len()
+                ));
+            }
+            if q.labels.iter().any(|l| l.successes > l.samples || (l.pf - l.successes as f64 / l.samples.max(1) as f64).abs() > 1e-12) {
+                rep.problems.push(format!("grasps {key}: a label's P_F does not equal successes / samples"));
+            }
+        }
+    }
     Ok(rep)
 }

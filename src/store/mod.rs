@@ -388,6 +388,43 @@ impl ReadTx {
         Ok(out)
     }
 
+    /// A content digest of every record (BLAKE3, hex), independent of when and in how many
+    /// transactions, processes or shards the records were written: object records are hashed
+    /// with their `generation` zeroed, and `meta` is left out.
+    pub fn digest(&self) -> Result<String, StoreError> {
+        let mut h = blake3::Hasher::new();
+        h.update(b"dexnet digest v1\0");
+        let mut feed = |table: &str, key: &str, value: &[u8]| {
+            for part in [table.as_bytes(), key.as_bytes(), value] {
+                h.update(&(part.len() as u64).to_le_bytes());
+                h.update(part);
+            }
+        };
+        for item in self.txn.open_table(tables::OBJECTS)?.iter()? {
+            let (k, v) = item?;
+            let mut rec = decode_object(k.value(), v.value())?;
+            rec.generation = 0;
+            feed("objects", k.value(), &records::to_bytes(&rec));
+        }
+        for item in self.txn.open_table(tables::MESHES)?.iter()? {
+            let (k, v) = item?;
+            feed("meshes", k.value(), v.value());
+        }
+        if let Some(t) = open_optional(&self.txn, tables::SDFS)? {
+            for item in t.iter()? {
+                let (k, v) = item?;
+                feed("sdf", k.value(), v.value());
+            }
+        }
+        if let Some(t) = open_optional(&self.txn, tables::GRASPS)? {
+            for item in t.iter()? {
+                let (k, v) = item?;
+                feed("grasps", k.value(), v.value());
+            }
+        }
+        Ok(h.finalize().to_hex().to_string())
+    }
+
     /// The SDF table, for zero-copy grid reads. Keep it open while querying many grids.
     pub fn sdfs(&self) -> Result<SdfTable, StoreError> {
         Ok(SdfTable { table: open_optional(&self.txn, tables::SDFS)? })

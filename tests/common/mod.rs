@@ -39,3 +39,21 @@ pub fn stderr(o: &Output) -> String {
 pub fn json(o: &Output) -> serde_json::Value {
     serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("stdout is not one JSON document ({e}): {}", stdout(o)))
 }
+
+/// A Python interpreter that imports every module in `modules`: `DEXNET_PYTHON`, the repository's
+/// `.venv` (made by `.ci/run`), `~/peers/.venv`, then `python3`.
+pub fn python_with(modules: &[&str]) -> Option<PathBuf> {
+    let mut candidates: Vec<PathBuf> = Vec::new();
+    if let Ok(p) = std::env::var("DEXNET_PYTHON") {
+        candidates.push(p.into());
+    }
+    candidates.push(root().join(".venv/bin/python"));
+    if let Ok(home) = std::env::var("HOME") {
+        candidates.push(PathBuf::from(home).join("peers/.venv/bin/python"));
+    }
+    candidates.push("python3".into());
+    let probe = format!("import {}", modules.join(", "));
+    candidates.into_iter().find(|py| {
+        Command::new(py).arg("-c").arg(&probe).output().is_ok_and(|o| o.status.success())
+    })
+}
