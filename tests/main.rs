@@ -4,4 +4,5 @@ mod build;
 mod common;
 mod import;
 mod schema;
+mod sdf;
 mod store;
