@@ -5,4 +5,5 @@ mod common;
 mod import;
 mod schema;
 mod sdf;
+mod shard;
 mod store;

@@ -6,6 +6,7 @@ use anyhow::Context;
 use serde_json::json;
 
 use crate::pipeline::build::{self, BuildOptions, Stage};
+use crate::pipeline::shard::{self, Shard};
 use crate::grasp::Gripper;
 use crate::grasp::antipodal::SamplerParams;
 use crate::sdf::SdfParams;
@@ -40,6 +41,17 @@ pub struct Args {
     /// Build seed: the same inputs and seed give identical records.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Build only share I of N of the objects (by a stable hash of the key) into a shard file.
+    /// Without a value, I and N come from Slurm (SLURM_ARRAY_TASK_ID, SLURM_ARRAY_TASK_COUNT) or
+    /// Kubernetes (JOB_COMPLETION_INDEX, with --shards N).
+    #[arg(long, value_name = "I/N", num_args = 0..=1, default_missing_value = "env")]
+    shard: Option<String>,
+    /// The shard count N when the index comes from JOB_COMPLETION_INDEX.
+    #[arg(long, value_name = "N")]
+    shards: Option<u32>,
+    /// Where the shard file goes (default: beside the database, `NAME.shard-I-of-N.redb`).
+    #[arg(long, value_name = "PATH")]
+    shard_out: Option<std::path::PathBuf>,
     /// Print one JSON document.
     #[arg(long)]
     json: bool,
@@ -69,7 +81,29 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     if args.sdf_dim > 1024 {
         anyhow::bail!("--sdf-dim {} is larger than the supported 1024", args.sdf_dim);
     }
-    let store = Store::open(db, Access::Write)?;
+    let shard = match args.shard.as_deref() {
+        None => None,
+        Some("env") => Some(Shard::from_env(|k| std::env::var(k).ok(), args.shards)?),
+        Some(s) => Some(Shard::parse(s)?),
+    };
+    let (store, shard_path) = match shard {
+        None => (Store::open(db, Access::Write)?, None),
+        Some(sh) => {
+            let out = args.shard_out.clone().unwrap_or_else(|| {
+                let stem = db.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "dexnet".into());
+                db.with_file_name(format!("{stem}.shard-{}-of-{}.redb", sh.index, sh.count))
+            });
+            let dest = if out.exists() { Store::open(&out, Access::Write)? } else { Store::create(&out)? };
+            if let Some(have) = dest.read()?.meta_str(shard::SHARD_KEY)? {
+                if have != sh.to_string() {
+                    anyhow::bail!("{} is the shard file of share {have}, not {sh}", out.display());
+                }
+            }
+            let source = Store::open(db, Access::Read)?;
+            shard::fill_shard(&source, &dest, sh, &super::progress::Bar::new(args.json))?;
+            (dest, Some(out))
+        }
+    };
     let opts = BuildOptions {
         stages: if args.stages.is_empty() { Stage::ALL.to_vec() } else { args.stages.iter().map(|&s| s.into()).collect() },
         sdf: SdfParams { dim: args.sdf_dim, padding: args.sdf_padding },
@@ -104,7 +138,11 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
             .collect();
         let failed: Vec<_> =
             report.failed.iter().map(|f| json!({"key": f.key, "stage": f.stage.name(), "error": f.error})).collect();
-        super::output::json(&json!({"stages": stages, "failed": failed, "seconds": seconds}))?;
+        let mut doc = json!({"stages": stages, "failed": failed, "seconds": seconds});
+        if let Some(p) = &shard_path {
+            doc["shard"] = json!(p.display().to_string());
+        }
+        super::output::json(&doc)?;
     } else {
         for f in &report.failed {
             eprintln!("dexnet: {} failed for {}: {}", f.stage.name(), f.key, f.error);
@@ -114,6 +152,9 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
             t.push_str(&format!("{}: computed {done}, already up to date {current}\n", s.name()));
         }
         t.push_str(&format!("{} failed, {seconds:.1} s\n", report.failed.len()));
+        if let Some(p) = &shard_path {
+            t.push_str(&format!("shard written to {}; fold it in with `dexnet merge`\n", p.display()));
+        }
         super::output::lines(&t)?;
     }
     Ok(if report.failed.is_empty() { 0 } else { 1 })

@@ -6,6 +6,7 @@ mod check;
 mod import;
 mod init;
 mod ls;
+mod merge;
 mod migrate;
 mod output;
 mod progress;
@@ -43,6 +44,8 @@ enum Command {
     Sdf(sdf::Args),
     /// Verify every record and cross-reference.
     Check(check::Args),
+    /// Fold shard databases built with `build --shard` into this one.
+    Merge(merge::Args),
     /// Upgrade the database to this version's schema.
     Migrate(migrate::Args),
 }
@@ -90,6 +93,7 @@ fn dispatch(cli: &Cli) -> anyhow::Result<i32> {
         Command::Show(a) => show::run(&cli.db, a),
         Command::Sdf(a) => sdf::run(&cli.db, a),
         Command::Check(a) => check::run(&cli.db, a),
+        Command::Merge(a) => merge::run(&cli.db, a),
         Command::Migrate(a) => migrate::run(&cli.db, a),
     }
 }

@@ -118,6 +118,7 @@ pub struct BuildReport {
 /// Runs the requested stages on the ambient rayon pool (the caller sets `--jobs`).
 pub fn run(store: &Store, opts: &BuildOptions, progress: &dyn Progress) -> Result<BuildReport, StoreError> {
     let mut report = BuildReport::default();
+    super::shard::record_build_params(store, opts)?;
     for &stage in Stage::ALL.iter().filter(|s| opts.stages.contains(s)) {
         match stage {
             Stage::Sdf => build_sdf(store, opts, progress, &mut report)?,

@@ -5,6 +5,7 @@ pub mod build;
 pub mod check;
 pub mod discover;
 pub mod import;
+pub mod shard;
 
 /// How a job tells its caller what it is doing. The cli turns this into a progress bar on a
 /// terminal and silence elsewhere.

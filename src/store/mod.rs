@@ -300,6 +300,43 @@ impl ReadTx {
         })
     }
 
+    /// A string from the `meta` table (e.g. `build_params`).
+    pub fn meta_str(&self, key: &str) -> Result<Option<String>, StoreError> {
+        let m = self.txn.open_table(tables::META)?;
+        meta::read_string(&m, key)
+    }
+
+    /// The stored bytes of everything one object has, per table, for copying between files
+    /// (shards, merges). Every record is validated before it is handed out.
+    pub fn object_bytes(&self, key: &str) -> Result<Option<ObjectBytes>, StoreError> {
+        let t = self.txn.open_table(tables::OBJECTS)?;
+        let Some(v) = t.get(key)? else { return Ok(None) };
+        let record = decode_object(key, v.value())?;
+        let mesh = match self.txn.open_table(tables::MESHES)?.get(key)? {
+            Some(m) => m.value().to_vec(),
+            None => return Err(StoreError::corrupt("meshes", key, "the object has no mesh")),
+        };
+        self.mesh(key)?;
+        let sdf = match self.sdfs()?.get(key)? {
+            Some(g) => {
+                g.record()?;
+                Some(g.guard.value().to_vec())
+            }
+            None => None,
+        };
+        let grasps = match open_optional(&self.txn, tables::GRASPS)? {
+            Some(t) => match t.get(key)? {
+                Some(g) => {
+                    self.grasps(key)?;
+                    Some(g.value().to_vec())
+                }
+                None => None,
+            },
+            None => None,
+        };
+        Ok(Some(ObjectBytes { record, mesh, sdf, grasps }))
+    }
+
     /// One object's record, validated.
     pub fn object(&self, key: &str) -> Result<Option<v1::ObjectRecord>, StoreError> {
         let t = self.txn.open_table(tables::OBJECTS)?;
@@ -431,6 +468,15 @@ impl ReadTx {
     }
 }
 
+/// Everything stored for one object, as bytes (validated when read).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ObjectBytes {
+    pub record: v1::ObjectRecord,
+    pub mesh: Vec<u8>,
+    pub sdf: Option<Vec<u8>>,
+    pub grasps: Option<Vec<u8>>,
+}
+
 /// Opens a table that files written before it existed may lack; such a file reads as empty.
 fn open_optional<K: redb::Key + 'static, V: redb::Value + 'static>(
     txn: &redb::ReadTransaction,
@@ -558,6 +604,27 @@ impl WriteTx<'_> {
         self.txn.open_table(tables::SDFS)?.remove(key)?;
         self.txn.open_table(tables::GRASPS)?.remove(key)?;
         Ok(existed)
+    }
+
+    /// Writes everything of one object from [`ReadTx::object_bytes`] (another file's), replacing
+    /// what this file had for the key. The record's generation becomes this transaction's.
+    pub fn put_object_bytes(&mut self, obj: &ObjectBytes) -> Result<(), StoreError> {
+        let mut rec = obj.record.clone();
+        rec.generation = self.generation;
+        self.put_object_encoded(&rec, &obj.mesh)?;
+        if let Some(b) = &obj.sdf {
+            self.txn.open_table(tables::SDFS)?.insert(rec.key.as_str(), b.as_slice())?;
+        }
+        if let Some(b) = &obj.grasps {
+            self.txn.open_table(tables::GRASPS)?.insert(rec.key.as_str(), b.as_slice())?;
+        }
+        Ok(())
+    }
+
+    /// Sets a string in the `meta` table.
+    pub fn set_meta_str(&mut self, key: &str, value: &str) -> Result<(), StoreError> {
+        let mut m = self.txn.open_table(tables::META)?;
+        meta::write_str(&mut m, key, value)
     }
 
     /// Stores an object's grasp set, replacing any older one.
