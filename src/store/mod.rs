@@ -24,6 +24,9 @@ pub const SCHEMA_VERSION: u32 = 1;
 /// The oldest schema version `dexnet migrate` can upgrade from.
 pub const OLDEST_MIGRATABLE: u32 = 1;
 
+/// The page cache of an open database.
+pub const CACHE_BYTES: usize = 128 << 20;
+
 /// Upper bound on one decompressed mesh record (a 10-million-face mesh is about 600 MB).
 pub const MAX_MESH_BYTES: usize = 4 << 30;
 
@@ -110,7 +113,11 @@ fn builder() -> redb::Builder {
     // at once (reported as "busy") instead of waiting. It is also the mode in which redb allows
     // non-durable commits, which lets an import commit each file in its own transaction without
     // an fsync per file.
-    redb::Database::builder()
+    let mut b = redb::Database::builder();
+    // Redb's default page cache is 1 GiB; jobs stream objects one at a time, so a smaller cache
+    // keeps peak memory bounded without slowing them.
+    b.set_cache_size(CACHE_BYTES);
+    b
 }
 
 impl Store {
