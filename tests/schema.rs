@@ -78,6 +78,56 @@ fn v1_records_keep_their_bytes() {
     let back: v1::ObjectRecord = records::from_bytes(&shifted[1..]).unwrap();
     assert_eq!(back, obj);
     golden("mesh.bin", &records::to_bytes(&sample_mesh()));
+    let sdf = v1::SdfRecord {
+        params: v1::SdfParamsRecord { dim: 2, padding: 0, algorithm: 1 },
+        content_hash: [7; 32],
+        origin: [-0.01, -0.02, -0.03],
+        voxel_size: 0.02,
+        values: vec![0.5, -0.25, 1.0, 2.0, -1.0, 0.125, 3.0, -0.5],
+    };
+    golden("sdf.bin", &records::to_bytes(&sdf));
+    let grasps = v1::GraspSetRecord {
+        params: v1::GraspParamsRecord {
+            sdf: sdf.params.clone(),
+            num_grasps: 250,
+            friction: 0.5,
+            max_width: 0.1,
+            min_distance: 0.003,
+            attempts_per_grasp: 20,
+            seed: 0,
+            algorithm: 1,
+        },
+        content_hash: [9; 32],
+        attempts: 3,
+        shortfall: Some("1 of 250 grasps".into()),
+        grasps: vec![v1::GraspRecord {
+            id: 0,
+            center: [0.0, 0.001, -0.002],
+            axis: [1.0, 0.0, 0.0],
+            width: 0.05,
+            contacts: [[-0.025, 0.001, -0.002], [0.025, 0.001, -0.002]],
+            normals: [[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]],
+            moment_arms: [[-0.025, 0.001, -0.002], [0.025, 0.001, -0.002]],
+        }],
+        quality: Some(v1::QualitySetRecord {
+            params: v1::QualityParamsRecord {
+                samples: 500,
+                friction: 0.5,
+                facets: 8,
+                sigma_translation: 0.005,
+                sigma_rotation: 0.1,
+                sigma_friction: 0.1,
+                torque_scale: 0.06,
+                torsional_friction: 0.00167,
+                seed: 0,
+                algorithm: 1,
+            },
+            labels: vec![v1::QualityRecord { successes: 400, samples: 500, pf: 0.8, epsilon: 0.012, closure: true }],
+        }),
+    };
+    golden("grasps.bin", &records::to_bytes(&grasps));
+    let back: v1::GraspSetRecord = records::from_bytes(&records::to_bytes(&grasps)).unwrap();
+    assert_eq!(back, grasps);
 }
 
 #[test]
@@ -136,6 +186,13 @@ fn make_v1_db(path: &Path) {
     let paths = vec![fixtures().join("formats/cube.obj"), fixtures().join("formats/cube_ascii.ply")];
     let rep = dexnet::pipeline::import::run(&store, &paths, &opts, &dexnet::pipeline::Quiet).unwrap();
     assert_eq!(rep.failed, vec![]);
+    // Every table gets records, cheaply.
+    let mut b = dexnet::pipeline::build::BuildOptions::default();
+    b.sdf.dim = 24;
+    b.sampler.num_grasps = 5;
+    b.quality.samples = 10;
+    let rep = dexnet::pipeline::build::run(&store, &b, &dexnet::pipeline::Quiet).unwrap();
+    assert!(rep.failed.is_empty(), "{:?}", rep.failed);
 }
 
 #[test]
@@ -153,6 +210,9 @@ fn committed_v1_database_opens_and_checks() {
     let keys: Vec<String> =
         json(&o)["objects"].as_array().unwrap().iter().map(|o| o["key"].as_str().unwrap().to_string()).collect();
     assert_eq!(keys, ["formats/cube", "formats/cube_ascii"]);
+    for o in json(&run_dexnet(&db, &["ls", "--json"]))["objects"].as_array().unwrap() {
+        assert_eq!(o["stages"], serde_json::json!(["mesh", "sdf", "grasps", "quality"]), "{o}");
+    }
     let o = run_dexnet(&db, &["check", "--json"]);
     assert_eq!(json(&o)["ok"], true, "{}", stdout(&o));
     // Migrating a current database is a no-op that says so.
