@@ -2,6 +2,7 @@
 
 mod build;
 mod common;
+mod hostile;
 mod import;
 mod schema;
 mod sdf;

@@ -30,6 +30,9 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
             check::run(&r)?
         }
         Err(e @ (StoreError::Missing { .. } | StoreError::Busy { .. })) => return Err(e.into()),
+        Err(StoreError::Damaged { path, detail }) => {
+            check::CheckReport { objects: 0, problems: vec![format!("{} cannot be opened: {detail}", path.display())] }
+        }
         Err(e) => check::CheckReport { objects: 0, problems: vec![e.to_string()] },
     };
     if args.json {

@@ -50,6 +50,9 @@ enum Command {
     Migrate(migrate::Args),
 }
 
+/// Where the last panic happened (source file), to tell damage met inside redb from our bugs.
+static PANIC_FILE: std::sync::Mutex<String> = std::sync::Mutex::new(String::new());
+
 /// Parses the command line, runs the command, and returns the process exit code: 0 on success,
 /// 1 on an error, 2 on a usage error.
 pub fn run() -> i32 {
@@ -61,7 +64,13 @@ pub fn run() -> i32 {
         }
     };
     // A panic is a bug, but the user still gets one sentence and exit code 1, not a backtrace.
-    std::panic::set_hook(Box::new(|_| {}));
+    // Redb trusts the pages of large files it reads (verifying them costs a full read), so a
+    // panic inside redb means the file is damaged, and the user is told so.
+    std::panic::set_hook(Box::new(|info| {
+        if let (Some(loc), Ok(mut l)) = (info.location(), PANIC_FILE.lock()) {
+            *l = loc.file().to_string();
+        }
+    }));
     let result = std::panic::catch_unwind(|| dispatch(&cli));
     match result {
         Ok(Ok(code)) => code,
@@ -78,7 +87,12 @@ pub fn run() -> i32 {
                 .map(|s| s.to_string())
                 .or_else(|| panic.downcast_ref::<String>().cloned())
                 .unwrap_or_default();
-            eprintln!("dexnet: internal error while working on {}: {what}; please report it", cli.db.display());
+            let in_redb = PANIC_FILE.lock().map(|f| f.contains("redb-")).unwrap_or(false);
+            if in_redb {
+                eprintln!("dexnet: database {} is damaged ({what}); `dexnet check` lists the problems", cli.db.display());
+            } else {
+                eprintln!("dexnet: internal error while working on {}: {what}; please report it", cli.db.display());
+            }
             1
         }
     }

@@ -120,6 +120,19 @@ fn builder() -> redb::Builder {
     b
 }
 
+/// Files up to this size have every page checksum verified on open (a few milliseconds), so a
+/// damaged small file is reported cleanly before any read; larger files are verified by
+/// `dexnet check`, and damage met while reading them is reported by the cli.
+pub const VERIFY_ON_OPEN_BYTES: u64 = 64 << 20;
+
+fn checked_builder(path: &Path) -> redb::Builder {
+    let mut b = builder();
+    if std::fs::metadata(path).is_ok_and(|m| m.len() <= VERIFY_ON_OPEN_BYTES) {
+        b.set_check_integrity_on_open(true);
+    }
+    b
+}
+
 impl Store {
     /// Creates a new, empty database at `path`; fails if anything is already there.
     pub fn create(path: &Path) -> Result<Store, StoreError> {
@@ -160,6 +173,16 @@ impl Store {
 
     /// Opens a database of any schema version (for `migrate` and `check`).
     pub fn open_any_version(path: &Path, access: Access) -> Result<Store, StoreError> {
+        // Redb trusts the file on a plain open and can panic on a damaged one (its docs say so;
+        // a full integrity check on every open would read the whole file). A panic here can only
+        // come from the file's bytes, so it is reported as damage.
+        match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| Self::open_unchecked(path, access))) {
+            Ok(r) => r,
+            Err(panic) => Err(StoreError::Damaged { path: path.into(), detail: panic_message(&*panic) }),
+        }
+    }
+
+    fn open_unchecked(path: &Path, access: Access) -> Result<Store, StoreError> {
         if !path.exists() {
             return Err(StoreError::Missing { path: path.to_path_buf() });
         }
@@ -167,12 +190,12 @@ impl Store {
             return Err(StoreError::NotADatabase { path: path.into(), detail: "it is a directory".into() });
         }
         let handle = match access {
-            Access::Write => Handle::Rw(builder().open(path).map_err(|e| map_open_error(path, e))?),
-            Access::Read => match builder().open_read_only(path) {
+            Access::Write => Handle::Rw(checked_builder(path).open(path).map_err(|e| map_open_error(path, e))?),
+            Access::Read => match checked_builder(path).open_read_only(path) {
                 Ok(db) => Handle::Ro(db),
                 // A file left by a killed writer needs the repair a writable open performs.
                 Err(redb::DatabaseError::RepairAborted) | Err(redb::DatabaseError::Storage(redb::StorageError::Corrupted(_))) => {
-                    Handle::Rw(builder().open(path).map_err(|e| map_open_error(path, e))?)
+                    Handle::Rw(checked_builder(path).open(path).map_err(|e| map_open_error(path, e))?)
                 }
                 Err(e) => return Err(map_open_error(path, e)),
             },
@@ -197,6 +220,13 @@ impl Store {
     /// Opens read-only after redb has verified the checksum of every page (slow on big files;
     /// `check` uses it), falling back to a repairing writable open for a file left by a crash.
     pub fn open_verified(path: &Path) -> Result<Store, StoreError> {
+        match std::panic::catch_unwind(|| Self::open_verified_unchecked(path)) {
+            Ok(r) => r,
+            Err(panic) => Err(StoreError::Damaged { path: path.into(), detail: panic_message(&*panic) }),
+        }
+    }
+
+    fn open_verified_unchecked(path: &Path) -> Result<Store, StoreError> {
         if !path.exists() {
             return Err(StoreError::Missing { path: path.to_path_buf() });
         }
@@ -271,6 +301,15 @@ impl Store {
     }
 }
 
+/// The text of a caught panic.
+pub fn panic_message(panic: &(dyn std::any::Any + Send)) -> String {
+    panic
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| panic.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "unreadable state".into())
+}
+
 fn map_open_error(path: &Path, e: redb::DatabaseError) -> StoreError {
     match e {
         redb::DatabaseError::DatabaseAlreadyOpen | redb::DatabaseError::LockProtocolMismatch => {
@@ -282,9 +321,11 @@ fn map_open_error(path: &Path, e: redb::DatabaseError) -> StoreError {
         redb::DatabaseError::Storage(redb::StorageError::Io(io)) if io.kind() == std::io::ErrorKind::PermissionDenied => {
             StoreError::Damaged { path: path.into(), detail: format!("cannot open it: {io}") }
         }
-        redb::DatabaseError::Storage(s) => {
-            StoreError::NotADatabase { path: path.into(), detail: format!("not a readable redb file: {s}") }
+        // Redb reports a foreign file as a corrupted header; anything else is a damaged database.
+        redb::DatabaseError::Storage(redb::StorageError::Corrupted(c)) if c.contains("magic") => {
+            StoreError::NotADatabase { path: path.into(), detail: "it has no redb header".into() }
         }
+        redb::DatabaseError::Storage(s) => StoreError::Damaged { path: path.into(), detail: s.to_string() },
         other => StoreError::Damaged { path: path.into(), detail: other.to_string() },
     }
 }

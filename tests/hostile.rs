@@ -1,0 +1,71 @@
+//! A database file is untrusted input: flipped bytes, truncation or another file in its place
+//! give a clear one-line error from every command and a list of problems from `check`, never a
+//! crash.
+
+use std::path::Path;
+
+use crate::common::*;
+
+fn assert_clean_failure_or_success(db: &Path, args: &[&str], what: &str) {
+    let o = run_dexnet(db, args);
+    let err = stderr(&o);
+    assert!(
+        !err.contains("internal error") && !err.contains("panicked"),
+        "{what}: `dexnet {}` crashed: {err}",
+        args.join(" ")
+    );
+    match o.status.code() {
+        Some(0) => {}
+        Some(1) if args[0] == "check" => {
+            // check reports problems on stdout rather than failing with one sentence.
+            assert!(stdout(&o).contains("problem"), "{what}: {}", stdout(&o));
+        }
+        Some(1) => {
+            assert_eq!(err.lines().count(), 1, "{what}: `dexnet {}`: {err}", args.join(" "));
+            assert!(err.contains(db.file_name().unwrap().to_str().unwrap()) || err.contains("object"), "{what}: {err}");
+        }
+        other => panic!("{what}: `dexnet {}` exited with {other:?}: {err}", args.join(" ")),
+    }
+}
+
+const COMMANDS: &[&[&str]] = &[&["ls"], &["show", "formats/cube"], &["check"], &["ls", "--json"]];
+
+#[test]
+fn damaged_database_files_never_crash_a_command() {
+    let good = std::fs::read(fixtures().join("db/v1.redb")).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("hostile.redb");
+    let mut state = 0x243F6A8885A308D3u64;
+    let mut next = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    };
+    let mut variants: Vec<(String, Vec<u8>)> = Vec::new();
+    for trial in 0..12 {
+        let mut b = good.clone();
+        let flips = 1 + (next() % 64) as usize;
+        for _ in 0..flips {
+            let i = (next() % b.len() as u64) as usize;
+            b[i] ^= (next() as u8) | 1;
+        }
+        variants.push((format!("{flips} flipped bytes (trial {trial})"), b));
+    }
+    for frac in [0.0, 0.01, 0.3, 0.6, 0.99] {
+        variants.push((format!("truncated to {frac}"), good[..(good.len() as f64 * frac) as usize].to_vec()));
+    }
+    variants.push(("a mesh file in its place".into(), std::fs::read(fixtures().join("formats/cube.obj")).unwrap()));
+    variants.push(("zeros".into(), vec![0; good.len()]));
+    for (what, bytes) in &variants {
+        std::fs::write(&db, bytes).unwrap();
+        for cmd in COMMANDS {
+            assert_clean_failure_or_success(&db, cmd, what);
+        }
+        // Writers too: whatever they do, they must not crash, and the file must stay openable
+        // by check afterwards (or be reported as damaged by it).
+        std::fs::write(&db, bytes).unwrap();
+        assert_clean_failure_or_success(&db, &["build", "--sdf-dim", "24", "--grasps", "3", "--samples", "5"], what);
+        assert_clean_failure_or_success(&db, &["check"], what);
+    }
+}
