@@ -322,7 +322,7 @@ fn map_open_error(path: &Path, e: redb::DatabaseError) -> StoreError {
             StoreError::Damaged { path: path.into(), detail: format!("cannot open it: {io}") }
         }
         // Redb reports a foreign file as a corrupted header; anything else is a damaged database.
-        redb::DatabaseError::Storage(redb::StorageError::Corrupted(c)) if c.contains("magic") => {
+        redb::DatabaseError::Storage(s) if s.to_string().contains("magic") => {
             StoreError::NotADatabase { path: path.into(), detail: "it has no redb header".into() }
         }
         redb::DatabaseError::Storage(s) => StoreError::Damaged { path: path.into(), detail: s.to_string() },
