@@ -4,6 +4,7 @@ mod build;
 mod common;
 mod hostile;
 mod import;
+mod release;
 mod schema;
 mod sdf;
 mod shard;

@@ -150,12 +150,12 @@ fn corrupt_records_are_errors_not_crashes() {
 #[test]
 fn schema_doc_names_every_table_and_type() {
     let doc = std::fs::read_to_string(root().join("schema/v1.md")).unwrap();
-    for (table, ty) in [("meta", "&[u8]"), ("objects", v1::OBJECT_TYPE), ("meshes", v1::MESH_TYPE), ("sdf", v1::SDF_TYPE), ("grasps", v1::GRASPS_TYPE)] {
+    for (table, ty) in [("meta", "&[u8]"), ("objects", v1::OBJECT_TYPE), ("meshes", v1::MESH_TYPE), ("sdf", v1::SDF_TYPE), ("grasps", v1::GRASPS_TYPE), ("releases", v1::RELEASE_TYPE), ("blobs", "&[u8]")] {
         assert!(store::tables::ALL.contains(&table), "{table} is not in tables::ALL");
         let row = doc.lines().find(|l| l.starts_with(&format!("| `{table}` |"))).unwrap_or_else(|| panic!("schema/v1.md has no row for table {table}"));
         assert!(row.contains(ty), "schema/v1.md row for {table} does not name {ty}: {row}");
     }
-    assert_eq!(store::tables::ALL.len(), 5, "a table was added: document it in schema/v1.md and extend this test");
+    assert_eq!(store::tables::ALL.len(), 7, "a table was added: document it in schema/v1.md and extend this test");
     assert!(doc.contains(&format!("`schema_version` | u32 LE; {}", store::SCHEMA_VERSION)));
 }
 
@@ -193,6 +193,11 @@ fn make_v1_db(path: &Path) {
     b.quality.samples = 10;
     let rep = dexnet::pipeline::build::run(&store, &b, &dexnet::pipeline::Quiet).unwrap();
     assert!(rep.failed.is_empty(), "{:?}", rep.failed);
+    // And a release, which later versions must carry through their migrations.
+    let snapshot = store.read().unwrap();
+    let mut tx = store.write().unwrap();
+    tx.create_release(&snapshot, "first", Some("written by schema v1"), true, 0).unwrap();
+    tx.commit().unwrap();
 }
 
 #[test]
@@ -215,6 +220,8 @@ fn committed_v1_database_opens_and_checks() {
     }
     let o = run_dexnet(&db, &["check", "--json"]);
     assert_eq!(json(&o)["ok"], true, "{}", stdout(&o));
+    let rel = json(&run_dexnet(&db, &["release", "show", "first", "--json"]));
+    assert_eq!(rel["objects"], 2, "{rel}");
     // Migrating a current database is a no-op that says so.
     let o = run_dexnet(&db, &["migrate"]);
     assert!(stdout(&o).contains("already at schema version 1"), "{}", stdout(&o));

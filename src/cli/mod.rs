@@ -10,6 +10,8 @@ mod merge;
 mod migrate;
 mod output;
 mod progress;
+mod release;
+mod rm;
 mod sdf;
 mod show;
 
@@ -38,6 +40,8 @@ enum Command {
     Build(build::Args),
     /// List the objects.
     Ls(ls::Args),
+    /// Remove objects and everything derived from them.
+    Rm(rm::Args),
     /// Show one object's metadata and stages.
     Show(show::Args),
     /// Compute the signed distance grid of a mesh file (no database needed).
@@ -46,6 +50,8 @@ enum Command {
     Check(check::Args),
     /// Fold shard databases built with `build --shard` into this one.
     Merge(merge::Args),
+    /// Named, reproducible versions of the dataset.
+    Release(release::Args),
     /// Upgrade the database to this version's schema.
     Migrate(migrate::Args),
 }
@@ -104,10 +110,12 @@ fn dispatch(cli: &Cli) -> anyhow::Result<i32> {
         Command::Import(a) => import::run(&cli.db, a),
         Command::Build(a) => build::run(&cli.db, a),
         Command::Ls(a) => ls::run(&cli.db, a),
+        Command::Rm(a) => rm::run(&cli.db, a),
         Command::Show(a) => show::run(&cli.db, a),
         Command::Sdf(a) => sdf::run(&cli.db, a),
         Command::Check(a) => check::run(&cli.db, a),
         Command::Merge(a) => merge::run(&cli.db, a),
+        Command::Release(a) => release::run(&cli.db, a),
         Command::Migrate(a) => migrate::run(&cli.db, a),
     }
 }

@@ -114,5 +114,12 @@ pub fn run(r: &ReadTx) -> Result<CheckReport, StoreError> {
             }
         }
     }
+    for rel in r.releases()? {
+        for e in &rel.objects {
+            if let Err(err) = r.release_object(e) {
+                rep.problems.push(format!("release {}: object {}: {err}", rel.name, e.key));
+            }
+        }
+    }
     Ok(rep)
 }

@@ -13,6 +13,7 @@ pub const OBJECT_TYPE: &str = "dexnet.Object.v1";
 pub const MESH_TYPE: &str = "dexnet.MeshZstd.v1";
 pub const SDF_TYPE: &str = "dexnet.Sdf.v1";
 pub const GRASPS_TYPE: &str = "dexnet.GraspSet.v1";
+pub const RELEASE_TYPE: &str = "dexnet.Release.v1";
 
 /// zstd level for mesh blobs: meshes are off the hot path; level 1 keeps import CPU-cheap.
 pub const MESH_ZSTD_LEVEL: i32 = 1;
@@ -241,6 +242,35 @@ pub struct QualityRecord {
     pub epsilon: f64,
     /// Deterministic force closure of the unperturbed grasp.
     pub closure: bool,
+}
+
+/// A named, frozen version of the dataset: for every object, the content hashes of its stored
+/// records at release time. The bytes themselves live in the `blobs` table, keyed by those
+/// hashes, and are never changed or removed while a release refers to them, so an export of the
+/// release gives the same bytes however the dataset changes later.
+#[derive(Archive, Serialize, Deserialize, Debug, Clone, PartialEq)]
+pub struct ReleaseRecord {
+    pub name: String,
+    pub note: Option<String>,
+    /// The dataset generation the release was taken at.
+    pub generation: u64,
+    pub tool_version: String,
+    /// Seconds since the Unix epoch when it was created (informational; never exported).
+    pub created_unix: u64,
+    pub with_sdf: bool,
+    pub objects: Vec<ReleaseEntry>,
+    /// BLAKE3 over the entries: equal digests mean equal release contents.
+    pub digest: [u8; 32],
+}
+
+/// One object of a release: BLAKE3 hashes of its record bytes in `blobs`.
+#[derive(Archive, Serialize, Deserialize, Debug, Clone, PartialEq)]
+pub struct ReleaseEntry {
+    pub key: String,
+    pub object: [u8; 32],
+    pub mesh: [u8; 32],
+    pub grasps: Option<[u8; 32]>,
+    pub sdf: Option<[u8; 32]>,
 }
 
 #[cfg(test)]

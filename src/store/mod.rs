@@ -153,6 +153,8 @@ impl Store {
         txn.open_table(tables::MESHES)?;
         txn.open_table(tables::SDFS)?;
         txn.open_table(tables::GRASPS)?;
+        txn.open_table(tables::RELEASES)?;
+        txn.open_table(tables::BLOBS)?;
         txn.commit()?;
         Ok(store)
     }
@@ -510,6 +512,47 @@ impl ReadTx {
         Ok(h.finalize().to_hex().to_string())
     }
 
+    /// Every release, by name.
+    pub fn releases(&self) -> Result<Vec<v1::ReleaseRecord>, StoreError> {
+        let Some(t) = open_optional(&self.txn, tables::RELEASES)? else { return Ok(Vec::new()) };
+        let mut out = Vec::new();
+        for item in t.iter()? {
+            let (k, v) = item?;
+            out.push(records::from_bytes(v.value()).map_err(|e| StoreError::corrupt("releases", k.value(), e))?);
+        }
+        Ok(out)
+    }
+
+    /// One release.
+    pub fn release(&self, name: &str) -> Result<Option<v1::ReleaseRecord>, StoreError> {
+        let Some(t) = open_optional(&self.txn, tables::RELEASES)? else { return Ok(None) };
+        let Some(v) = t.get(name)? else { return Ok(None) };
+        records::from_bytes(v.value()).map(Some).map_err(|e| StoreError::corrupt("releases", name, e))
+    }
+
+    /// The bytes of one blob, checked against the hash they are stored under.
+    pub fn blob(&self, hash: &[u8; 32]) -> Result<Vec<u8>, StoreError> {
+        let hex = blake3::Hash::from(*hash).to_hex().to_string();
+        let t = open_optional(&self.txn, tables::BLOBS)?.ok_or_else(|| StoreError::corrupt("blobs", &hex, "missing"))?;
+        let v = t.get(hash.as_slice())?.ok_or_else(|| StoreError::corrupt("blobs", &hex, "missing"))?;
+        let bytes = v.value().to_vec();
+        if blake3::hash(&bytes).as_bytes() != hash {
+            return Err(StoreError::corrupt("blobs", &hex, "its bytes do not match their hash"));
+        }
+        Ok(bytes)
+    }
+
+    /// Everything one object of a release has, from the frozen blobs.
+    pub fn release_object(&self, e: &v1::ReleaseEntry) -> Result<ObjectBytes, StoreError> {
+        let record = decode_object(&e.key, &self.blob(&e.object)?)?;
+        Ok(ObjectBytes {
+            record,
+            mesh: self.blob(&e.mesh)?,
+            sdf: e.sdf.as_ref().map(|h| self.blob(h)).transpose()?,
+            grasps: e.grasps.as_ref().map(|h| self.blob(h)).transpose()?,
+        })
+    }
+
     /// The SDF table, for zero-copy grid reads. Keep it open while querying many grids.
     pub fn sdfs(&self) -> Result<SdfTable, StoreError> {
         Ok(SdfTable { table: open_optional(&self.txn, tables::SDFS)? })
@@ -667,6 +710,58 @@ impl WriteTx<'_> {
             self.txn.open_table(tables::GRASPS)?.insert(rec.key.as_str(), b.as_slice())?;
         }
         Ok(())
+    }
+
+    /// Freezes the current contents (as `snapshot` sees them) as release `name`: every record
+    /// goes into `blobs` under its BLAKE3 hash (once, however many releases share it).
+    pub fn create_release(
+        &mut self,
+        snapshot: &ReadTx,
+        name: &str,
+        note: Option<&str>,
+        with_sdf: bool,
+        created_unix: u64,
+    ) -> Result<v1::ReleaseRecord, StoreError> {
+        let mut blobs = self.txn.open_table(tables::BLOBS)?;
+        let mut put = |bytes: &[u8]| -> Result<[u8; 32], StoreError> {
+            let h: [u8; 32] = blake3::hash(bytes).into();
+            if blobs.get(h.as_slice())?.is_none() {
+                blobs.insert(h.as_slice(), bytes)?;
+            }
+            Ok(h)
+        };
+        let mut entries = Vec::new();
+        let mut digest = blake3::Hasher::new();
+        for o in snapshot.objects()? {
+            let Some(b) = snapshot.object_bytes(&o.key)? else { continue };
+            let mut rec = b.record.clone();
+            rec.generation = 0;
+            let e = v1::ReleaseEntry {
+                key: o.key.clone(),
+                object: put(&records::to_bytes(&rec))?,
+                mesh: put(&b.mesh)?,
+                grasps: b.grasps.as_deref().map(&mut put).transpose()?,
+                sdf: if with_sdf { b.sdf.as_deref().map(&mut put).transpose()? } else { None },
+            };
+            for part in [e.key.as_bytes(), &e.object, &e.mesh, e.grasps.as_ref().map_or(&[][..], |h| &h[..]), e.sdf.as_ref().map_or(&[][..], |h| &h[..])] {
+                digest.update(&(part.len() as u64).to_le_bytes());
+                digest.update(part);
+            }
+            entries.push(e);
+        }
+        drop(blobs);
+        let rec = v1::ReleaseRecord {
+            name: name.to_string(),
+            note: note.map(str::to_string),
+            generation: snapshot.meta()?.generation,
+            tool_version: meta::TOOL_VERSION.to_string(),
+            created_unix,
+            with_sdf,
+            objects: entries,
+            digest: digest.finalize().into(),
+        };
+        self.txn.open_table(tables::RELEASES)?.insert(name, records::to_bytes(&rec).as_slice())?;
+        Ok(rec)
     }
 
     /// Sets a string in the `meta` table.

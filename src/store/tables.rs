@@ -77,6 +77,12 @@ impl RecordKind for GraspsV1 {
     const TYPE_NAME: &'static str = v1::GRASPS_TYPE;
 }
 
+#[derive(Debug)]
+pub struct ReleaseV1;
+impl RecordKind for ReleaseV1 {
+    const TYPE_NAME: &'static str = v1::RELEASE_TYPE;
+}
+
 /// Database-wide metadata: `schema_version`, `tool_version`, `generation`, `created_by`.
 /// Plain bytes, not rkyv, so every version of the tool can read it (layout in `schema/v1.md`).
 pub const META: TableDefinition<&str, &[u8]> = TableDefinition::new("meta");
@@ -94,5 +100,12 @@ pub const SDFS: TableDefinition<&str, Rec<SdfV1>> = TableDefinition::new("sdf");
 /// stage, their labels.
 pub const GRASPS: TableDefinition<&str, Rec<GraspsV1>> = TableDefinition::new("grasps");
 
+/// Release name -> `ReleaseRecord` (rkyv).
+pub const RELEASES: TableDefinition<&str, Rec<ReleaseV1>> = TableDefinition::new("releases");
+
+/// BLAKE3 hash (32 bytes) -> the exact record bytes a release refers to (an object, mesh, grid
+/// or grasp set record, as stored in its own table).
+pub const BLOBS: TableDefinition<&[u8], &[u8]> = TableDefinition::new("blobs");
+
 /// Names of every table of this schema version, for `check` and the schema doc test.
-pub const ALL: &[&str] = &["meta", "objects", "meshes", "sdf", "grasps"];
+pub const ALL: &[&str] = &["meta", "objects", "meshes", "sdf", "grasps", "releases", "blobs"];
