@@ -5,6 +5,7 @@
 //! migrations), `pipeline` (jobs that read the store, run algorithms and commit), and `cli`.
 
 pub mod cli;
+pub mod export;
 pub mod grasp;
 pub mod math;
 pub mod mesh;

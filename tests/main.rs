@@ -2,6 +2,7 @@
 
 mod build;
 mod common;
+mod export;
 mod hostile;
 mod import;
 mod release;

@@ -3,6 +3,7 @@
 
 mod build;
 mod check;
+mod export;
 mod import;
 mod init;
 mod ls;
@@ -50,6 +51,8 @@ enum Command {
     Check(check::Args),
     /// Fold shard databases built with `build --shard` into this one.
     Merge(merge::Args),
+    /// Grasp tables for other tools (csv, npz, ACRONYM HDF5, GraspNet, OBJ meshes).
+    Export(export::Args),
     /// Named, reproducible versions of the dataset.
     Release(release::Args),
     /// Upgrade the database to this version's schema.
@@ -115,6 +118,7 @@ fn dispatch(cli: &Cli) -> anyhow::Result<i32> {
         Command::Sdf(a) => sdf::run(&cli.db, a),
         Command::Check(a) => check::run(&cli.db, a),
         Command::Merge(a) => merge::run(&cli.db, a),
+        Command::Export(a) => export::run(&cli.db, a),
         Command::Release(a) => release::run(&cli.db, a),
         Command::Migrate(a) => migrate::run(&cli.db, a),
     }

@@ -1,0 +1,117 @@
+//! `dexnet export --format F --out PATH`: grasp tables for other tools, from one consistent
+//! snapshot of the dataset or of a named release. Files are written under a temporary name and
+//! renamed at the end, so an interrupted export never leaves a truncated file under PATH.
+
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, bail};
+use serde_json::json;
+
+use crate::export::source::{self, Selection};
+use crate::export::{self as ex, ExportOptions};
+use crate::store::{Access, Store};
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+enum Format {
+    /// One row per grasp (pandas.read_csv).
+    Csv,
+    /// Named arrays in one .npz (numpy.load).
+    Npz,
+    /// One HDF5 file per object in ACRONYM's layout, meshes beside them.
+    Acronym,
+    /// One N x 17 .npy per object in GraspNet's convention.
+    Graspnet,
+    /// The preprocessed meshes as OBJ.
+    Mesh,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    #[arg(long, value_enum)]
+    format: Format,
+    /// Output file (csv, npz) or folder (acronym, graspnet, mesh).
+    #[arg(long)]
+    out: PathBuf,
+    /// Export a named release instead of the current dataset.
+    #[arg(long)]
+    release: Option<String>,
+    /// Only objects whose key matches this glob, e.g. 'psb/*'.
+    #[arg(long, value_name = "PATTERN")]
+    objects: Option<String>,
+    /// Only grasps with P_F at least this.
+    #[arg(long, value_name = "X")]
+    min_pf: Option<f64>,
+    /// Include SDF grids (npz).
+    #[arg(long)]
+    sdf: bool,
+    /// P_F at or above which ACRONYM's object_in_gripper label is 1.
+    #[arg(long, default_value_t = ex::DEFAULT_PF_THRESHOLD)]
+    pf_threshold: f64,
+    /// Replace an existing output.
+    #[arg(long)]
+    force: bool,
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
+    if args.out.exists() && !args.force {
+        bail!("{} already exists; pass --force to replace it", args.out.display());
+    }
+    if let Some(x) = args.min_pf {
+        if !(0.0..=1.0).contains(&x) {
+            bail!("--min-pf must be between 0 and 1, not {x}");
+        }
+    }
+    let store = Store::open(db, Access::Read)?;
+    let sel = Selection { release: args.release.clone(), pattern: args.objects.clone(), min_pf: args.min_pf, with_sdf: args.sdf };
+    let objects = {
+        let r = store.read()?;
+        source::load(&r, &sel)?
+    };
+    let opts = ExportOptions { pf_threshold: args.pf_threshold, ..ExportOptions::default() };
+    let name = args.out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "export".into());
+    let tmp = args.out.with_file_name(format!(".{name}.partial-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    let _ = std::fs::remove_file(&tmp);
+    let result = (|| -> anyhow::Result<()> {
+        match args.format {
+            Format::Csv | Format::Npz => {
+                let f = std::fs::File::create(&tmp).with_context(|| format!("cannot create {}", tmp.display()))?;
+                let mut w = BufWriter::new(f);
+                if args.format == Format::Csv {
+                    ex::csv::write_csv(&objects, &mut w)?;
+                } else {
+                    ex::npz::write_npz(&objects, &mut w)?;
+                }
+                w.flush()?;
+                w.get_ref().sync_all()?;
+            }
+            Format::Acronym => ex::acronym::write_acronym_dir(&objects, &opts, &tmp)?,
+            Format::Graspnet => ex::graspnet::write_graspnet_dir(&objects, &opts, &tmp)?,
+            Format::Mesh => ex::obj::write_mesh_dir(&objects, &tmp)?,
+        }
+        Ok(())
+    })();
+    if let Err(e) = result {
+        let _ = std::fs::remove_dir_all(&tmp);
+        let _ = std::fs::remove_file(&tmp);
+        return Err(e.context(format!("cannot write {}", args.out.display())));
+    }
+    if args.out.exists() {
+        if args.out.is_dir() {
+            std::fs::remove_dir_all(&args.out)?;
+        } else {
+            std::fs::remove_file(&args.out)?;
+        }
+    }
+    std::fs::rename(&tmp, &args.out).with_context(|| format!("cannot move the export into {}", args.out.display()))?;
+    let grasps: usize = objects.iter().map(|o| o.grasps.len()).sum();
+    if args.json {
+        super::output::json(&json!({"out": args.out.display().to_string(), "objects": objects.len(), "grasps": grasps}))?;
+    } else {
+        super::output::lines(&format!("wrote {} objects, {grasps} grasps to {}\n", objects.len(), args.out.display()))?;
+    }
+    Ok(0)
+}

@@ -1,0 +1,150 @@
+//! Reading what an export writes, from one consistent snapshot: the live dataset or a named
+//! release (whose frozen blobs never change), filtered by key pattern and minimum P_F.
+
+use super::{ExportGrasp, ExportObject, ExportSdf};
+use crate::records::{self, v1};
+use crate::store::{ObjectBytes, ReadTx, StoreError, MAX_MESH_BYTES};
+
+/// Which objects and grasps to export.
+#[derive(Clone, Debug, Default)]
+pub struct Selection {
+    /// Export this release instead of the live dataset.
+    pub release: Option<String>,
+    /// Keep objects whose key matches this glob (`*` any run of characters, `?` one).
+    pub pattern: Option<String>,
+    /// Keep grasps with P_F at least this (grasps without labels are dropped when set).
+    pub min_pf: Option<f64>,
+    /// Include SDF grids.
+    pub with_sdf: bool,
+}
+
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum SourceError {
+    #[error("no release {0:?}; `dexnet release list` lists them")]
+    NoRelease(String),
+    #[error("release {0} was made without grids; make one with `dexnet release create NAME --with-sdf`")]
+    NoGrids(String),
+    #[error(transparent)]
+    Store(#[from] StoreError),
+}
+
+/// `*` and `?` glob matching over whole keys.
+pub fn glob_match(pattern: &str, key: &str) -> bool {
+    let (p, k): (Vec<char>, Vec<char>) = (pattern.chars().collect(), key.chars().collect());
+    let (mut pi, mut ki, mut star, mut mark) = (0, 0, None, 0);
+    while ki < k.len() {
+        if pi < p.len() && (p[pi] == '?' || p[pi] == k[ki]) {
+            pi += 1;
+            ki += 1;
+        } else if pi < p.len() && p[pi] == '*' {
+            star = Some(pi);
+            mark = ki;
+            pi += 1;
+        } else if let Some(s) = star {
+            pi = s + 1;
+            mark += 1;
+            ki = mark;
+        } else {
+            return false;
+        }
+    }
+    p[pi..].iter().all(|&c| c == '*')
+}
+
+/// The objects to export, in key order.
+pub fn load(r: &ReadTx, sel: &Selection) -> Result<Vec<ExportObject>, SourceError> {
+    let items: Vec<ObjectBytes> = match &sel.release {
+        Some(name) => {
+            let rel = r.release(name)?.ok_or_else(|| SourceError::NoRelease(name.clone()))?;
+            if sel.with_sdf && !rel.with_sdf {
+                return Err(SourceError::NoGrids(name.clone()));
+            }
+            let mut v = Vec::new();
+            for e in rel.objects.iter().filter(|e| sel.pattern.as_deref().is_none_or(|p| glob_match(p, &e.key))) {
+                v.push(r.release_object(e)?);
+            }
+            v
+        }
+        None => {
+            let mut v = Vec::new();
+            for o in r.objects()? {
+                if sel.pattern.as_deref().is_none_or(|p| glob_match(p, &o.key)) {
+                    if let Some(b) = r.object_bytes(&o.key)? {
+                        v.push(b);
+                    }
+                }
+            }
+            v
+        }
+    };
+    items.into_iter().map(|b| convert(b, sel)).collect()
+}
+
+fn corrupt(table: &'static str, key: &str, e: impl ToString) -> StoreError {
+    StoreError::Corrupt { table, key: key.to_string(), reason: e.to_string() }
+}
+
+fn convert(b: ObjectBytes, sel: &Selection) -> Result<ExportObject, SourceError> {
+    let key = b.record.key.clone();
+    let mesh = v1::MeshRecord::decode(&b.mesh, MAX_MESH_BYTES)
+        .and_then(v1::MeshRecord::into_mesh)
+        .map_err(|e| corrupt("meshes", &key, e))?;
+    let mut grasps = Vec::new();
+    if let Some(bytes) = &b.grasps {
+        let set: v1::GraspSetRecord = records::from_bytes(bytes).map_err(|e| corrupt("grasps", &key, e))?;
+        for (i, g) in set.grasps.iter().enumerate() {
+            let q = set.quality.as_ref().and_then(|q| q.labels.get(i));
+            if let Some(min) = sel.min_pf {
+                if q.is_none_or(|q| q.pf < min) {
+                    continue;
+                }
+            }
+            grasps.push(ExportGrasp {
+                id: g.id,
+                center: g.center,
+                axis: g.axis,
+                width: g.width,
+                contacts: g.contacts,
+                normals: g.normals,
+                pf: q.map(|q| q.pf),
+                successes: q.map(|q| q.successes),
+                samples: q.map(|q| q.samples),
+                epsilon: q.map(|q| q.epsilon),
+            });
+        }
+    }
+    let sdf = match (&b.sdf, sel.with_sdf) {
+        (Some(bytes), true) => {
+            let rec: v1::SdfRecord = records::from_bytes(bytes).map_err(|e| corrupt("sdf", &key, e))?;
+            Some(ExportSdf { dim: rec.params.dim, origin: rec.origin, voxel_size: rec.voxel_size, values: rec.values })
+        }
+        _ => None,
+    };
+    Ok(ExportObject {
+        key,
+        dataset: b.record.dataset,
+        category: b.record.category,
+        mesh,
+        obj_from_file: b.record.obj_from_file,
+        scale: b.record.scale,
+        grasps,
+        sdf,
+        embedding: None,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::glob_match;
+
+    #[test]
+    fn globs() {
+        assert!(glob_match("psb/*", "psb/1298"));
+        assert!(glob_match("*", "kit/CeylonTea"));
+        assert!(glob_match("ycb/?anana", "ycb/banana"));
+        assert!(!glob_match("psb/*", "kit/psb"));
+        assert!(glob_match("*/box_*", "meshes/box_04x06x10"));
+        assert!(!glob_match("*/box_*", "meshes/sphere"));
+    }
+}
