@@ -6,6 +6,7 @@
 
 pub mod cli;
 pub mod export;
+pub mod features;
 pub mod grasp;
 pub mod math;
 pub mod mesh;
