@@ -11,7 +11,6 @@ use std::time::Instant;
 use dexnet::grasp::antipodal;
 use dexnet::mesh::{import, preprocess};
 use dexnet::pipeline::build::{self, BuildOptions};
-use dexnet::records::v1::{GraspParamsRecord, GraspRecord, GraspSetRecord, SdfParamsRecord};
 use dexnet::sdf;
 
 fn main() {
@@ -39,36 +38,7 @@ fn main() {
             let mut rng = build::object_rng(0, &[0; 32], "grasps", 0);
             let sampled = antipodal::sample(&can.mesh, &view, &opts.gripper, &opts.sampler, &mut rng);
             let t2 = Instant::now();
-            let set = GraspSetRecord {
-                params: GraspParamsRecord {
-                    sdf: SdfParamsRecord { dim: 100, padding: 5, algorithm: 0 },
-                    num_grasps: 250,
-                    friction: 0.5,
-                    max_width: 0.1,
-                    min_distance: 0.003,
-                    attempts_per_grasp: 20,
-                    seed: 0,
-                    algorithm: 0,
-                },
-                content_hash: [0; 32],
-                attempts: 0,
-                shortfall: None,
-                grasps: sampled
-                    .grasps
-                    .iter()
-                    .enumerate()
-                    .map(|(i, g)| GraspRecord {
-                        id: i as u32,
-                        center: g.grasp.center.coords.into(),
-                        axis: g.grasp.axis.into(),
-                        width: g.width,
-                        contacts: g.contacts.map(|c| c.point.coords.into()),
-                        normals: g.contacts.map(|c| c.normal.into()),
-                        moment_arms: g.contacts.map(|c| c.point.coords.into()),
-                    })
-                    .collect(),
-                quality: None,
-            };
+            let set = build::grasp_set_record(&sampled, build::grasp_params_record(&opts), [0; 32]);
             let q = build::label_grasps(&view, &set, build::torque_scale(&can.mesh), &opts);
             std::hint::black_box(&q);
             let t3 = Instant::now();

@@ -208,7 +208,7 @@ fn tx_object_hash(tx: &crate::store::WriteTx<'_>, key: &str) -> Result<Option<[u
     Ok(tx.object(key)?.map(|o| o.content_hash))
 }
 
-fn grasp_params_record(opts: &BuildOptions) -> GraspParamsRecord {
+pub fn grasp_params_record(opts: &BuildOptions) -> GraspParamsRecord {
     GraspParamsRecord {
         sdf: sdf_params_record(&opts.sdf),
         num_grasps: opts.sampler.num_grasps as u32,
@@ -218,6 +218,31 @@ fn grasp_params_record(opts: &BuildOptions) -> GraspParamsRecord {
         attempts_per_grasp: opts.sampler.attempts_per_grasp as u32,
         seed: opts.seed,
         algorithm: GRASP_ALGORITHM,
+    }
+}
+
+/// The record of a sampled grasp set, its grasps numbered in sampling order, not yet labelled.
+pub fn grasp_set_record(sampled: &antipodal::Sampled, params: GraspParamsRecord, content_hash: [u8; 32]) -> GraspSetRecord {
+    GraspSetRecord {
+        shortfall: sampled.shortfall(params.num_grasps as usize),
+        params,
+        content_hash,
+        attempts: sampled.attempts as u32,
+        grasps: sampled
+            .grasps
+            .iter()
+            .enumerate()
+            .map(|(i, g)| GraspRecord {
+                id: i as u32,
+                center: g.grasp.center.coords.into(),
+                axis: g.grasp.axis.into(),
+                width: g.width,
+                contacts: g.contacts.map(|c| c.point.coords.into()),
+                normals: g.contacts.map(|c| c.normal.into()),
+                moment_arms: crate::grasp::moment_arms(&g.contacts).map(Into::into),
+            })
+            .collect(),
+        quality: None,
     }
 }
 
@@ -273,27 +298,7 @@ fn build_grasps(store: &Store, opts: &BuildOptions, progress: &dyn Progress, rep
                     let view = grid.view().map_err(|e| e.to_string())?;
                     let mut rng = object_rng(opts.seed, hash, "grasps", 0);
                     let sampled = antipodal::sample(mesh, &view, &opts.gripper, &opts.sampler, &mut rng);
-                    Ok(GraspSetRecord {
-                        params: want.clone(),
-                        content_hash: *hash,
-                        attempts: sampled.attempts as u32,
-                        shortfall: sampled.shortfall(opts.sampler.num_grasps),
-                        grasps: sampled
-                            .grasps
-                            .iter()
-                            .enumerate()
-                            .map(|(i, g)| GraspRecord {
-                                id: i as u32,
-                                center: g.grasp.center.coords.into(),
-                                axis: g.grasp.axis.into(),
-                                width: g.width,
-                                contacts: g.contacts.map(|c| c.point.coords.into()),
-                                normals: g.contacts.map(|c| c.normal.into()),
-                                moment_arms: crate::grasp::moment_arms(&g.contacts).map(Into::into),
-                            })
-                            .collect(),
-                        quality: None,
-                    })
+                    Ok(grasp_set_record(&sampled, want.clone(), *hash))
                 })
                 .collect()
         };
