@@ -5,6 +5,7 @@
 //! migrations), `pipeline` (jobs that read the store, run algorithms and commit), and `cli`.
 
 pub mod cli;
+pub mod embed;
 pub mod export;
 pub mod features;
 pub mod grasp;
