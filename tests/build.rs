@@ -52,7 +52,8 @@ fn records_are_identical_for_any_thread_count() {
     // Another seed gives other grasps; other parameters recompute only what depends on them.
     let other = build(&two, &["--seed", "7"]);
     let computed: Vec<u64> = other["stages"].as_array().unwrap().iter().map(|s| s["computed"].as_u64().unwrap()).collect();
-    assert_eq!(computed, [0, 13, 13], "{other}");
+    // sdf, grasps, quality, features, embedding, index: the views do not depend on the seed.
+    assert_eq!(computed, [0, 13, 13, 13, 0, 0], "{other}");
     assert_ne!(digest(&one), digest(&two));
 }
 
@@ -89,7 +90,7 @@ fn contacts_lie_on_the_surface_and_labels_make_sense() {
     let db = imported(dir.path(), "d.redb");
     build(&db, &[]);
     let show = json(&run_dexnet(&db, &["show", "meshes/box_04x06x10", "--json", "--top", "40"]));
-    assert_eq!(show["stages"], serde_json::json!(["mesh", "sdf", "grasps", "quality"]));
+    assert_eq!(show["stages"], serde_json::json!(["mesh", "sdf", "grasps", "quality", "features", "embedding", "index"]));
     assert_eq!(show["num_grasps"], 40, "{show}");
     let grasps = show["grasps"].as_array().unwrap();
     let pfs: Vec<f64> = grasps.iter().map(|g| g["pf"].as_f64().unwrap()).collect();

@@ -9,4 +9,5 @@ mod release;
 mod schema;
 mod sdf;
 mod shard;
+mod similar;
 mod store;

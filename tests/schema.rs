@@ -131,6 +131,51 @@ fn v1_records_keep_their_bytes() {
 }
 
 #[test]
+fn search_records_keep_their_layout() {
+    let features = v1::FeatureSetRecord {
+        params: v1::FeatureParamsRecord {
+            size: 2,
+            window: 0.05,
+            standoff: 0.025,
+            max_depth: 0.025,
+            sigma: 0.05 / 6.0,
+            orient_rays: [9, 21],
+            algorithm: 1,
+        },
+        content_hash: [3; 32],
+        grasps_hash: [4; 32],
+        len: 16,
+        values: (0..32).map(|i| i as f32 * 0.25 - 2.0).collect(),
+        valid: vec![true, false],
+    };
+    golden("features.bin", &records::to_bytes(&features));
+    assert_eq!(records::from_bytes::<v1::FeatureSetRecord>(&records::to_bytes(&features)).unwrap(), features);
+    let embedding = v1::EmbeddingRecord {
+        content_hash: [5; 32],
+        model_id: "0123456789abcdef".into(),
+        model_name: "dexnet-mvcnn32-v1".into(),
+        view_size: 32,
+        pooled: vec![0.5, 1.5, 0.0],
+        pca_id: Some("fedcba9876543210".into()),
+        embedding: vec![-1.0, 2.0],
+    };
+    golden("embedding.bin", &records::to_bytes(&embedding));
+    assert_eq!(records::from_bytes::<v1::EmbeddingRecord>(&records::to_bytes(&embedding)).unwrap(), embedding);
+    let sim = v1::SimilarityIndexRecord {
+        model_id: "0123456789abcdef".into(),
+        model_name: "dexnet-mvcnn32-v1".into(),
+        pca_id: "fedcba9876543210".into(),
+        pca: vec![1, 2, 3],
+        fitted_on: 2,
+        keys: vec!["psb/1".into(), "psb/2".into()],
+        hnsw: vec![9; 5],
+    };
+    golden("similarity.bin", &records::to_bytes(&sim));
+    let model = v1::ModelRecord { id: "0123456789abcdef".into(), name: "mine".into(), onnx: vec![8, 0, 1] };
+    golden("model.bin", &records::to_bytes(&model));
+}
+
+#[test]
 fn corrupt_records_are_errors_not_crashes() {
     let bytes = records::to_bytes(&sample_object());
     let mut rng = 0x9e3779b97f4a7c15u64;
@@ -150,12 +195,24 @@ fn corrupt_records_are_errors_not_crashes() {
 #[test]
 fn schema_doc_names_every_table_and_type() {
     let doc = std::fs::read_to_string(root().join("schema/v1.md")).unwrap();
-    for (table, ty) in [("meta", "&[u8]"), ("objects", v1::OBJECT_TYPE), ("meshes", v1::MESH_TYPE), ("sdf", v1::SDF_TYPE), ("grasps", v1::GRASPS_TYPE), ("releases", v1::RELEASE_TYPE), ("blobs", "&[u8]")] {
+    for (table, ty) in [
+        ("meta", "&[u8]"),
+        ("objects", v1::OBJECT_TYPE),
+        ("meshes", v1::MESH_TYPE),
+        ("sdf", v1::SDF_TYPE),
+        ("grasps", v1::GRASPS_TYPE),
+        ("features", v1::FEATURES_TYPE),
+        ("embeddings", v1::EMBEDDING_TYPE),
+        ("similarity", v1::SIMILARITY_TYPE),
+        ("models", v1::MODEL_TYPE),
+        ("releases", v1::RELEASE_TYPE),
+        ("blobs", "&[u8]"),
+    ] {
         assert!(store::tables::ALL.contains(&table), "{table} is not in tables::ALL");
         let row = doc.lines().find(|l| l.starts_with(&format!("| `{table}` |"))).unwrap_or_else(|| panic!("schema/v1.md has no row for table {table}"));
         assert!(row.contains(ty), "schema/v1.md row for {table} does not name {ty}: {row}");
     }
-    assert_eq!(store::tables::ALL.len(), 7, "a table was added: document it in schema/v1.md and extend this test");
+    assert_eq!(store::tables::ALL.len(), 11, "a table was added: document it in schema/v1.md and extend this test");
     assert!(doc.contains(&format!("`schema_version` | u32 LE; {}", store::SCHEMA_VERSION)));
 }
 
@@ -227,6 +284,22 @@ fn committed_v1_database_opens_and_checks() {
     assert!(stdout(&o).contains("already at schema version 1"), "{}", stdout(&o));
     let s = Store::open(&db, Access::Read).unwrap();
     assert_eq!(s.read().unwrap().meta().unwrap().schema_version, 1);
+    drop(s);
+    // The file predates the features, embeddings, similarity and models tables: a build adds
+    // them without a migration, and the release it carries is untouched.
+    let o = run_dexnet(&db, &["build", "--json", "--sdf-dim", "24", "--grasps", "5", "--samples", "10"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for o in json(&run_dexnet(&db, &["ls", "--json"]))["objects"].as_array().unwrap() {
+        let stages = o["stages"].as_array().unwrap();
+        for s in ["features", "embedding", "index"] {
+            assert!(stages.iter().any(|x| x == s), "{o}");
+        }
+    }
+    let o = run_dexnet(&db, &["check", "--json"]);
+    assert_eq!(json(&o)["ok"], true, "{}", stdout(&o));
+    let near = json(&run_dexnet(&db, &["similar", "formats/cube", "--json", "-k", "5"]));
+    assert_eq!(near["neighbors"].as_array().unwrap().len(), 1, "{near}");
+    assert_eq!(near["neighbors"][0]["key"], "formats/cube_ascii", "{near}");
 }
 
 fn set_schema_version(db: &Path, v: u32) {

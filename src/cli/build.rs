@@ -1,4 +1,5 @@
-//! `dexnet build`: compute every missing stage (SDF so far) for every object.
+//! `dexnet build`: compute every missing stage (SDF, grasps, P_F, features, embeddings, index) for
+//! every object.
 
 use std::path::Path;
 
@@ -38,6 +39,13 @@ pub struct Args {
     /// Monte Carlo samples per grasp for P_F (N).
     #[arg(long, default_value_t = 500)]
     samples: usize,
+    /// Another CNN (ONNX file, same input and output shapes as the shipped one) for the embedding
+    /// stage; it becomes the database's model and every embedding is recomputed with it.
+    #[arg(long, value_name = "PATH")]
+    model: Option<std::path::PathBuf>,
+    /// Refit the PCA on every object and rebuild the similarity index.
+    #[arg(long)]
+    refit_pca: bool,
     /// Build seed: the same inputs and seed give identical records.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -62,6 +70,9 @@ enum StageArg {
     Sdf,
     Grasps,
     Quality,
+    Features,
+    Embedding,
+    Index,
 }
 
 impl From<StageArg> for Stage {
@@ -70,6 +81,9 @@ impl From<StageArg> for Stage {
             StageArg::Sdf => Stage::Sdf,
             StageArg::Grasps => Stage::Grasps,
             StageArg::Quality => Stage::Quality,
+            StageArg::Features => Stage::Features,
+            StageArg::Embedding => Stage::Embedding,
+            StageArg::Index => Stage::Index,
         }
     }
 }
@@ -110,6 +124,9 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         gripper: Gripper { max_width: args.gripper_width },
         sampler: SamplerParams { num_grasps: args.grasps, friction: args.friction, ..SamplerParams::default() },
         quality: crate::pipeline::build::QualityOptions { samples: args.samples, ..Default::default() },
+        features: Default::default(),
+        model: args.model.clone(),
+        refit_pca: args.refit_pca,
         seed: args.seed,
     };
     if !(args.friction >= 0.0 && args.friction.is_finite()) {
@@ -138,7 +155,8 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
             .collect();
         let failed: Vec<_> =
             report.failed.iter().map(|f| json!({"key": f.key, "stage": f.stage.name(), "error": f.error})).collect();
-        let mut doc = json!({"stages": stages, "failed": failed, "seconds": seconds});
+        let errors: Vec<_> = report.errors.iter().map(|(s, e)| json!({"stage": s.name(), "error": e})).collect();
+        let mut doc = json!({"stages": stages, "failed": failed, "errors": errors, "seconds": seconds});
         if let Some(p) = &shard_path {
             doc["shard"] = json!(p.display().to_string());
         }
@@ -146,6 +164,9 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     } else {
         for f in &report.failed {
             eprintln!("dexnet: {} failed for {}: {}", f.stage.name(), f.key, f.error);
+        }
+        for (s, e) in &report.errors {
+            eprintln!("dexnet: the {} stage did not run: {e}", s.name());
         }
         let mut t = String::new();
         for (s, done, current) in &report.stages {
@@ -157,5 +178,5 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         }
         super::output::lines(&t)?;
     }
-    Ok(if report.failed.is_empty() { 0 } else { 1 })
+    Ok(if report.failed.is_empty() && report.errors.is_empty() { 0 } else { 1 })
 }

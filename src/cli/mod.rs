@@ -8,6 +8,7 @@ mod import;
 mod init;
 mod ls;
 mod merge;
+mod meshfile;
 mod migrate;
 mod output;
 mod progress;
@@ -15,6 +16,7 @@ mod release;
 mod rm;
 mod sdf;
 mod show;
+mod similar;
 
 use std::path::PathBuf;
 
@@ -37,7 +39,7 @@ enum Command {
     Init(init::Args),
     /// Import mesh files or folders (OBJ, OFF, PLY, STL).
     Import(import::Args),
-    /// Compute what is missing: SDF grids (more stages follow).
+    /// Compute what is missing: SDF, grasps, P_F, features, embeddings, similarity index.
     Build(build::Args),
     /// List the objects.
     Ls(ls::Args),
@@ -45,6 +47,8 @@ enum Command {
     Rm(rm::Args),
     /// Show one object's metadata and stages.
     Show(show::Args),
+    /// The nearest stored objects by shape embedding.
+    Similar(similar::Args),
     /// Compute the signed distance grid of a mesh file (no database needed).
     Sdf(sdf::Args),
     /// Verify every record and cross-reference.
@@ -115,6 +119,7 @@ fn dispatch(cli: &Cli) -> anyhow::Result<i32> {
         Command::Ls(a) => ls::run(&cli.db, a),
         Command::Rm(a) => rm::run(&cli.db, a),
         Command::Show(a) => show::run(&cli.db, a),
+        Command::Similar(a) => similar::run(&cli.db, a),
         Command::Sdf(a) => sdf::run(&cli.db, a),
         Command::Check(a) => check::run(&cli.db, a),
         Command::Merge(a) => merge::run(&cli.db, a),

@@ -31,6 +31,11 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         // Nothing is removed unless every key exists, so a typo cannot half-apply.
         anyhow::bail!("no object {} in {}; nothing was removed", missing.join(", "), db.display());
     }
+    // The index must not name removed objects: it is refreshed in the same transaction.
+    if tx.similarity()?.is_some() {
+        let model = crate::pipeline::embed::ModelSource::of_database(&store.read()?)?;
+        crate::pipeline::index::refresh(&mut tx, &model, false)?;
+    }
     tx.commit()?;
     if args.json {
         super::output::json(&json!({ "removed": removed }))?;

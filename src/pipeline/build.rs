@@ -33,15 +33,22 @@ pub enum Stage {
     Sdf,
     Grasps,
     Quality,
+    Features,
+    Embedding,
+    Index,
 }
 
 impl Stage {
-    pub const ALL: &'static [Stage] = &[Stage::Sdf, Stage::Grasps, Stage::Quality];
+    pub const ALL: &'static [Stage] =
+        &[Stage::Sdf, Stage::Grasps, Stage::Quality, Stage::Features, Stage::Embedding, Stage::Index];
     pub fn name(self) -> &'static str {
         match self {
             Stage::Sdf => "sdf",
             Stage::Grasps => "grasps",
             Stage::Quality => "quality",
+            Stage::Features => "features",
+            Stage::Embedding => "embedding",
+            Stage::Index => "index",
         }
     }
 }
@@ -69,6 +76,12 @@ pub struct BuildOptions {
     pub gripper: Gripper,
     pub sampler: SamplerParams,
     pub quality: QualityOptions,
+    /// The depthmap window of the features stage.
+    pub features: crate::features::DepthmapParams,
+    /// `--model PATH`: another CNN for the embedding stage (it becomes the database's model).
+    pub model: Option<std::path::PathBuf>,
+    /// `--refit-pca`: refit the PCA and rebuild the index even when it is current.
+    pub refit_pca: bool,
     /// The build seed: every random stream derives from it and the object's content hash.
     pub seed: u64,
 }
@@ -81,6 +94,9 @@ impl Default for BuildOptions {
             gripper: Gripper::default(),
             sampler: SamplerParams::default(),
             quality: QualityOptions::default(),
+            features: crate::features::DepthmapParams::default(),
+            model: None,
+            refit_pca: false,
             seed: 0,
         }
     }
@@ -113,6 +129,10 @@ pub struct BuildReport {
     /// (stage, objects computed, objects already up to date)
     pub stages: Vec<(Stage, usize, usize)>,
     pub failed: Vec<StageFailure>,
+    /// Stages that could not run at all (e.g. ONNX Runtime missing), with the reason.
+    pub errors: Vec<(Stage, String)>,
+    /// What the index stage did, when it ran.
+    pub index: Option<super::index::RefreshReport>,
 }
 
 /// Runs the requested stages on the ambient rayon pool (the caller sets `--jobs`).
@@ -124,9 +144,28 @@ pub fn run(store: &Store, opts: &BuildOptions, progress: &dyn Progress) -> Resul
             Stage::Sdf => build_sdf(store, opts, progress, &mut report)?,
             Stage::Grasps => build_grasps(store, opts, progress, &mut report)?,
             Stage::Quality => build_quality(store, opts, progress, &mut report)?,
+            Stage::Features => super::features::build(store, opts, progress, &mut report)?,
+            Stage::Embedding => super::embed::build(store, opts, progress, &mut report)?,
+            Stage::Index => build_index(store, opts, &mut report)?,
         }
     }
     Ok(report)
+}
+
+/// The index stage; shard files leave it to `merge` (see `pipeline::index`).
+fn build_index(store: &Store, opts: &BuildOptions, report: &mut BuildReport) -> Result<(), StoreError> {
+    if store.read()?.meta_str(super::shard::SHARD_KEY)?.is_some() {
+        return Ok(());
+    }
+    match super::index::refresh_store(store, opts.refit_pca) {
+        Ok(r) => {
+            report.stages.push((Stage::Index, usize::from(!r.unchanged), usize::from(r.unchanged)));
+            report.index = Some(r);
+        }
+        Err(super::index::IndexStageError::Store(e)) => return Err(e),
+        Err(e) => report.errors.push((Stage::Index, e.to_string())),
+    }
+    Ok(())
 }
 
 fn sdf_params_record(p: &SdfParams) -> SdfParamsRecord {

@@ -114,6 +114,8 @@ pub fn run(r: &ReadTx) -> Result<CheckReport, StoreError> {
             }
         }
     }
+    check_features(r, &mut rep)?;
+    check_similarity(r, &mut rep)?;
     for rel in r.releases()? {
         for e in &rel.objects {
             if let Err(err) = r.release_object(e) {
@@ -122,4 +124,115 @@ pub fn run(r: &ReadTx) -> Result<CheckReport, StoreError> {
         }
     }
     Ok(rep)
+}
+
+fn check_features(r: &ReadTx, rep: &mut CheckReport) -> Result<(), StoreError> {
+    for key in r.feature_keys()? {
+        let f = match r.features(&key) {
+            Ok(Some(f)) => f,
+            Ok(None) => continue,
+            Err(e) => {
+                rep.problems.push(e.to_string());
+                continue;
+            }
+        };
+        match (r.object(&key), r.grasps(&key)) {
+            (Ok(None), _) => rep.problems.push(format!("features {key} belong to no object")),
+            (Ok(Some(o)), _) if o.content_hash != f.content_hash => {
+                rep.problems.push(format!("features {key} were computed from another version of the object"))
+            }
+            (_, Ok(Some(set))) if super::features::grasps_hash(&set.grasps) != f.grasps_hash => {
+                rep.problems.push(format!("features {key} describe other grasps than the stored ones"))
+            }
+            (_, Ok(None)) => rep.problems.push(format!("features {key} exist but the object has no grasps")),
+            _ => {}
+        }
+        if f.values.iter().any(|v| !v.is_finite()) {
+            rep.problems.push(format!("features {key} hold a value that is not finite"));
+        }
+    }
+    Ok(())
+}
+
+/// Embeddings against their objects, and the similarity index against the embeddings: every
+/// indexed vector is its object's stored embedding, bit for bit, under the index's PCA, and every
+/// embedding projected with that PCA is indexed.
+fn check_similarity(r: &ReadTx, rep: &mut CheckReport) -> Result<(), StoreError> {
+    let sim = match r.similarity() {
+        Ok(s) => s,
+        Err(e) => {
+            rep.problems.push(e.to_string());
+            None
+        }
+    };
+    let mut projected = BTreeSet::new();
+    for (key, e) in r.embeddings()? {
+        let e = match e {
+            Ok(e) => e,
+            Err(err) => {
+                rep.problems.push(err.to_string());
+                continue;
+            }
+        };
+        match r.object(&key) {
+            Ok(None) => rep.problems.push(format!("embedding {key} belongs to no object")),
+            Ok(Some(o)) if o.content_hash != e.content_hash => {
+                rep.problems.push(format!("embedding {key} was computed from another version of the object"))
+            }
+            _ => {}
+        }
+        if e.pooled.iter().chain(&e.embedding).any(|v| !v.is_finite()) {
+            rep.problems.push(format!("embedding {key} holds a value that is not finite"));
+        }
+        if e.pca_id.is_some() && e.embedding.len() != crate::embed::EMBED_DIM {
+            rep.problems.push(format!("embedding {key} has {} values, not {}", e.embedding.len(), crate::embed::EMBED_DIM));
+        }
+        if let Some(s) = &sim {
+            if e.pca_id.as_deref() == Some(s.pca_id.as_str()) && e.model_id == s.model_id {
+                projected.insert(key);
+            }
+        }
+    }
+    let Some(s) = sim else { return Ok(()) };
+    let pca = match crate::embed::pca::Pca::from_bytes(&s.pca) {
+        Ok(p) => p,
+        Err(e) => {
+            rep.problems.push(format!("similarity index: its PCA does not load: {e}"));
+            return Ok(());
+        }
+    };
+    if pca.id() != s.pca_id {
+        rep.problems.push("similarity index: its PCA does not match the id it is stored under".into());
+    }
+    let index = match crate::embed::hnsw::Index::from_bytes(&s.hnsw) {
+        Ok(i) => i,
+        Err(e) => {
+            rep.problems.push(format!("similarity index: its HNSW graph does not load: {e}"));
+            return Ok(());
+        }
+    };
+    if index.len() != s.keys.len() {
+        rep.problems.push(format!("similarity index: {} graph items for {} keys", index.len(), s.keys.len()));
+    }
+    let mut indexed = BTreeSet::new();
+    for (i, key) in s.keys.iter().enumerate() {
+        if !indexed.insert(key.clone()) {
+            rep.problems.push(format!("similarity index: {key} is indexed twice"));
+            continue;
+        }
+        let stored = r.embedding(key).ok().flatten();
+        match (index.vector(i as u64), stored) {
+            (None, _) => rep.problems.push(format!("similarity index: item {i} ({key}) is missing from the graph")),
+            (_, None) => rep.problems.push(format!("similarity index: {key} has no embedding (removed since? run `dexnet build`)")),
+            (Some(v), Some(e)) => {
+                if e.pca_id.as_deref() != Some(s.pca_id.as_str()) || v != e.embedding.as_slice() {
+                    rep.problems.push(format!("similarity index: {key}'s vector differs from its stored embedding"));
+                }
+            }
+        }
+    }
+    for key in projected.difference(&indexed) {
+        rep.problems.push(format!("similarity index: embedding {key} is not in the index"));
+    }
+    Ok(())
 }

@@ -63,6 +63,14 @@ pub fn run(store: &Store, paths: &[PathBuf], opts: &ImportOptions, progress: &dy
                     let mut tx = store.write()?;
                     rec.generation = tx.generation();
                     tx.put_object_encoded(&rec, &mesh)?;
+                    // A replaced object leaves the similarity index in the same transaction.
+                    if existing.contains_key(&rec.key) && tx.similarity()?.is_some() {
+                        let model = super::embed::ModelSource::of_database(&store.read()?)?;
+                        super::index::refresh(&mut tx, &model, false).map_err(|e| match e {
+                            super::index::IndexStageError::Store(e) => e,
+                            other => StoreError::corrupt("similarity", crate::store::tables::SIMILARITY_KEY, other),
+                        })?;
+                    }
                     tx.commit()?;
                     report.imported.push(rec.key);
                 }

@@ -105,6 +105,16 @@ pub fn build_params(opts: &BuildOptions) -> String {
             "sigma_friction": u.sigma_friction,
             "algorithm": QUALITY_ALGORITHM,
         },
+        "features": {
+            "size": opts.features.size,
+            "window": opts.features.window,
+            "standoff": opts.features.standoff,
+            "max_depth": opts.features.max_depth,
+            "sigma": opts.features.sigma,
+            "orient_rays": opts.features.orient_rays,
+            "algorithm": super::features::FEATURES_ALGORITHM,
+        },
+        "embedding": {"algorithm": super::embed::EMBED_ALGORITHM},
         "seed": opts.seed,
     })
     .to_string()
@@ -187,6 +197,18 @@ pub fn merge(target: &Store, shard: &Store, shard_path: &Path) -> Result<MergeRe
             });
         }
     }
+    let model = |r: &crate::store::ReadTx| -> Result<String, StoreError> {
+        Ok(r.meta_str(super::embed::MODEL_KEY)?.unwrap_or_else(super::embed::shipped_model_id))
+    };
+    let (their_model, our_model) = (model(&s)?, model(&target.read()?)?);
+    if their_model != our_model {
+        return Err(MergeError::Parameters {
+            path,
+            other: format!("the database {}", target.path().display()),
+            theirs: format!("embedding model {their_model}"),
+            ours: format!("embedding model {our_model}"),
+        });
+    }
     let mut report = MergeReport::default();
     let mut tx = target.write()?;
     let t = target.read()?;
@@ -198,7 +220,12 @@ pub fn merge(target: &Store, shard: &Store, shard_path: &Path) -> Result<MergeRe
                 return Err(MergeError::Conflict { path, key: o.key });
             }
             Some(mine) => {
-                if mine.mesh == obj.mesh && mine.sdf == obj.sdf && mine.grasps == obj.grasps {
+                if mine.mesh == obj.mesh
+                    && mine.sdf == obj.sdf
+                    && mine.grasps == obj.grasps
+                    && mine.features == obj.features
+                    && same_pooled(&mine.embedding, &obj.embedding)
+                {
                     report.unchanged += 1;
                     continue;
                 }
@@ -212,6 +239,24 @@ pub fn merge(target: &Store, shard: &Store, shard_path: &Path) -> Result<MergeRe
         tx.commit()?;
     }
     Ok(report)
+}
+
+/// Whether two stored embedding records hold the same pooled features from the same model and
+/// content, whatever PCA projected them: a shard's records are never projected (the merged
+/// database's index stage does that), so comparing bytes would make every re-merge an update.
+fn same_pooled(a: &Option<Vec<u8>>, b: &Option<Vec<u8>>) -> bool {
+    let strip = |bytes: &[u8]| {
+        crate::records::from_bytes::<crate::records::v1::EmbeddingRecord>(bytes).ok().map(|mut e| {
+            e.pca_id = None;
+            e.embedding.clear();
+            e
+        })
+    };
+    match (a, b) {
+        (None, None) => true,
+        (Some(a), Some(b)) => a == b || strip(a).is_some_and(|x| Some(x) == strip(b)),
+        _ => false,
+    }
 }
 
 #[cfg(test)]

@@ -14,6 +14,10 @@ pub const MESH_TYPE: &str = "dexnet.MeshZstd.v1";
 pub const SDF_TYPE: &str = "dexnet.Sdf.v1";
 pub const GRASPS_TYPE: &str = "dexnet.GraspSet.v1";
 pub const RELEASE_TYPE: &str = "dexnet.Release.v1";
+pub const FEATURES_TYPE: &str = "dexnet.FeatureSet.v1";
+pub const EMBEDDING_TYPE: &str = "dexnet.Embedding.v1";
+pub const SIMILARITY_TYPE: &str = "dexnet.SimilarityIndex.v1";
+pub const MODEL_TYPE: &str = "dexnet.Model.v1";
 
 /// zstd level for mesh blobs: meshes are off the hot path; level 1 keeps import CPU-cheap.
 pub const MESH_ZSTD_LEVEL: i32 = 1;
@@ -271,6 +275,84 @@ pub struct ReleaseEntry {
     pub mesh: [u8; 32],
     pub grasps: Option<[u8; 32]>,
     pub sdf: Option<[u8; 32]>,
+}
+
+/// Depthmap-gradient features (DESIGN 2.5) of every grasp of one object, in grasp order: grasp
+/// `i`'s feature vector is `values[i * len .. (i + 1) * len]`, laid out as
+/// `features::feature_vector` writes it (`[contact 0 grad_x | grad_y | contact 1 grad_x | grad_y]`,
+/// each `size x size` row-major). Stored uncompressed so the planner reads it in place.
+#[derive(Archive, Serialize, Deserialize, Debug, Clone, PartialEq)]
+pub struct FeatureSetRecord {
+    pub params: FeatureParamsRecord,
+    /// The object's content hash when computed.
+    pub content_hash: [u8; 32],
+    /// BLAKE3 over the grasp geometry the features describe (see `pipeline::build::grasps_hash`):
+    /// resampled grasps mean recomputed features.
+    pub grasps_hash: [u8; 32],
+    /// Values per grasp: `4 size^2`.
+    pub len: u32,
+    /// `grasps x len` values.
+    pub values: Vec<f32>,
+    /// Per grasp: false when its features could not be computed (the values are then zero).
+    pub valid: Vec<bool>,
+}
+
+/// The depthmap window that produced a feature set.
+#[derive(Archive, Serialize, Deserialize, Debug, Clone, PartialEq)]
+pub struct FeatureParamsRecord {
+    pub size: u32,
+    pub window: f64,
+    pub standoff: f64,
+    pub max_depth: f64,
+    pub sigma: f64,
+    pub orient_rays: [u32; 2],
+    pub algorithm: u32,
+}
+
+/// One object's shape embedding (DESIGN 2.6): the max-pooled CNN features of its 50 views, and,
+/// once the dataset's PCA exists, their 100-d projection `psi(O)`.
+#[derive(Archive, Serialize, Deserialize, Debug, Clone, PartialEq)]
+pub struct EmbeddingRecord {
+    /// The object's content hash when rendered.
+    pub content_hash: [u8; 32],
+    /// `CnnModel::id` of the model that made `pooled` (a hash of its bytes).
+    pub model_id: String,
+    pub model_name: String,
+    /// The views' side in pixels.
+    pub view_size: u32,
+    /// Max-pooled per-view CNN features, before the PCA.
+    pub pooled: Vec<f32>,
+    /// `Pca::id` of the projection that made `embedding`; `None` until the index stage ran.
+    pub pca_id: Option<String>,
+    /// `psi(O)`, `EMBED_DIM` values (empty until projected).
+    pub embedding: Vec<f32>,
+}
+
+/// The dataset's similarity index: the PCA fitted on every object's pooled features and an HNSW
+/// graph over the projected embeddings, written in the same transaction as those embeddings.
+#[derive(Archive, Serialize, Deserialize, Debug, Clone, PartialEq)]
+pub struct SimilarityIndexRecord {
+    pub model_id: String,
+    pub model_name: String,
+    /// `Pca::id` of `pca`.
+    pub pca_id: String,
+    /// `Pca::to_bytes` (validated by `Pca::from_bytes` on read).
+    pub pca: Vec<u8>,
+    /// Objects the PCA was fitted on; the index stage refits once the dataset has doubled.
+    pub fitted_on: u32,
+    /// Index item id -> object key.
+    pub keys: Vec<String>,
+    /// `embed::hnsw::Index::to_bytes` (validated on read).
+    pub hnsw: Vec<u8>,
+}
+
+/// A CNN model file other than the one compiled into dexnet (`build --model PATH`), kept so
+/// that `similar --mesh` embeds queries with the model that made the stored embeddings.
+#[derive(Archive, Serialize, Deserialize, Debug, Clone, PartialEq)]
+pub struct ModelRecord {
+    pub id: String,
+    pub name: String,
+    pub onnx: Vec<u8>,
 }
 
 #[cfg(test)]

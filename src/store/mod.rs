@@ -384,7 +384,27 @@ impl ReadTx {
             },
             None => None,
         };
-        Ok(Some(ObjectBytes { record, mesh, sdf, grasps }))
+        let features = match open_optional(&self.txn, tables::FEATURES)? {
+            Some(t) => match t.get(key)? {
+                Some(v) => {
+                    decode_features(key, v.value())?;
+                    Some(v.value().to_vec())
+                }
+                None => None,
+            },
+            None => None,
+        };
+        let embedding = match open_optional(&self.txn, tables::EMBEDDINGS)? {
+            Some(t) => match t.get(key)? {
+                Some(v) => {
+                    self.embedding(key)?;
+                    Some(v.value().to_vec())
+                }
+                None => None,
+            },
+            None => None,
+        };
+        Ok(Some(ObjectBytes { record, mesh, sdf, grasps, features, embedding }))
     }
 
     /// One object's record, validated.
@@ -455,6 +475,15 @@ impl ReadTx {
                 out.push("quality");
             }
         }
+        if open_optional(&self.txn, tables::FEATURES)?.is_some_and(|t| t.get(key).ok().flatten().is_some()) {
+            out.push("features");
+        }
+        if let Some(e) = self.embedding(key)? {
+            out.push("embedding");
+            if e.pca_id.is_some() {
+                out.push("index");
+            }
+        }
         Ok(out)
     }
 
@@ -473,6 +502,52 @@ impl ReadTx {
             out.push(item?.0.value().to_string());
         }
         Ok(out)
+    }
+
+    /// One object's grasp features, validated and copied out.
+    pub fn features(&self, key: &str) -> Result<Option<v1::FeatureSetRecord>, StoreError> {
+        let Some(t) = open_optional(&self.txn, tables::FEATURES)? else { return Ok(None) };
+        let Some(v) = t.get(key)? else { return Ok(None) };
+        decode_features(key, v.value()).map(Some)
+    }
+
+    /// Keys present in the `features` table.
+    pub fn feature_keys(&self) -> Result<Vec<String>, StoreError> {
+        keys_of(open_optional(&self.txn, tables::FEATURES)?)
+    }
+
+    /// One object's embedding record.
+    pub fn embedding(&self, key: &str) -> Result<Option<v1::EmbeddingRecord>, StoreError> {
+        let Some(t) = open_optional(&self.txn, tables::EMBEDDINGS)? else { return Ok(None) };
+        let Some(v) = t.get(key)? else { return Ok(None) };
+        records::from_bytes(v.value()).map(Some).map_err(|e| StoreError::corrupt("embeddings", key, e))
+    }
+
+    /// Every embedding record, in key order, each validated on its own.
+    pub fn embeddings(&self) -> Result<Vec<(String, Result<v1::EmbeddingRecord, StoreError>)>, StoreError> {
+        let Some(t) = open_optional(&self.txn, tables::EMBEDDINGS)? else { return Ok(Vec::new()) };
+        let mut out = Vec::new();
+        for item in t.iter()? {
+            let (k, v) = item?;
+            let key = k.value().to_string();
+            let rec = records::from_bytes(v.value()).map_err(|e| StoreError::corrupt("embeddings", &key, e));
+            out.push((key, rec));
+        }
+        Ok(out)
+    }
+
+    /// The dataset's similarity index (PCA and HNSW), if built.
+    pub fn similarity(&self) -> Result<Option<v1::SimilarityIndexRecord>, StoreError> {
+        let Some(t) = open_optional(&self.txn, tables::SIMILARITY)? else { return Ok(None) };
+        let Some(v) = t.get(tables::SIMILARITY_KEY)? else { return Ok(None) };
+        records::from_bytes(v.value()).map(Some).map_err(|e| StoreError::corrupt("similarity", tables::SIMILARITY_KEY, e))
+    }
+
+    /// A stored CNN model file, by id.
+    pub fn model(&self, id: &str) -> Result<Option<v1::ModelRecord>, StoreError> {
+        let Some(t) = open_optional(&self.txn, tables::MODELS)? else { return Ok(None) };
+        let Some(v) = t.get(id)? else { return Ok(None) };
+        records::from_bytes(v.value()).map(Some).map_err(|e| StoreError::corrupt("models", id, e))
     }
 
     /// A content digest of every record (BLAKE3, hex), independent of when and in how many
@@ -507,6 +582,30 @@ impl ReadTx {
             for item in t.iter()? {
                 let (k, v) = item?;
                 feed("grasps", k.value(), v.value());
+            }
+        }
+        if let Some(t) = open_optional(&self.txn, tables::FEATURES)? {
+            for item in t.iter()? {
+                let (k, v) = item?;
+                feed("features", k.value(), v.value());
+            }
+        }
+        if let Some(t) = open_optional(&self.txn, tables::EMBEDDINGS)? {
+            for item in t.iter()? {
+                let (k, v) = item?;
+                feed("embeddings", k.value(), v.value());
+            }
+        }
+        // The PCA and the key list, not the HNSW graph: parallel insertion makes the graph's
+        // links depend on timing, while what it answers is fixed by the embeddings.
+        if let Some(mut s) = self.similarity()? {
+            s.hnsw.clear();
+            feed("similarity", tables::SIMILARITY_KEY, &records::to_bytes(&s));
+        }
+        if let Some(t) = open_optional(&self.txn, tables::MODELS)? {
+            for item in t.iter()? {
+                let (k, v) = item?;
+                feed("models", k.value(), v.value());
             }
         }
         Ok(h.finalize().to_hex().to_string())
@@ -550,6 +649,8 @@ impl ReadTx {
             mesh: self.blob(&e.mesh)?,
             sdf: e.sdf.as_ref().map(|h| self.blob(h)).transpose()?,
             grasps: e.grasps.as_ref().map(|h| self.blob(h)).transpose()?,
+            features: None,
+            embedding: None,
         })
     }
 
@@ -559,6 +660,25 @@ impl ReadTx {
     }
 }
 
+fn keys_of<V: redb::Value + 'static>(t: Option<redb::ReadOnlyTable<&'static str, V>>) -> Result<Vec<String>, StoreError> {
+    let mut out = Vec::new();
+    if let Some(t) = t {
+        for item in t.iter()? {
+            out.push(item?.0.value().to_string());
+        }
+    }
+    Ok(out)
+}
+
+fn decode_features(key: &str, bytes: &[u8]) -> Result<v1::FeatureSetRecord, StoreError> {
+    let rec: v1::FeatureSetRecord = records::from_bytes(bytes).map_err(|e| StoreError::corrupt("features", key, e))?;
+    let n = rec.valid.len();
+    if (rec.len as usize).checked_mul(n) != Some(rec.values.len()) {
+        return Err(StoreError::corrupt("features", key, format!("{} values for {n} grasps of {} each", rec.values.len(), rec.len)));
+    }
+    Ok(rec)
+}
+
 /// Everything stored for one object, as bytes (validated when read).
 #[derive(Clone, Debug, PartialEq)]
 pub struct ObjectBytes {
@@ -566,6 +686,9 @@ pub struct ObjectBytes {
     pub mesh: Vec<u8>,
     pub sdf: Option<Vec<u8>>,
     pub grasps: Option<Vec<u8>>,
+    /// Not part of releases (they freeze the grasp data, not the derived search data).
+    pub features: Option<Vec<u8>>,
+    pub embedding: Option<Vec<u8>>,
 }
 
 /// Opens a table that files written before it existed may lack; such a file reads as empty.
@@ -694,6 +817,8 @@ impl WriteTx<'_> {
         self.txn.open_table(tables::MESHES)?.remove(key)?;
         self.txn.open_table(tables::SDFS)?.remove(key)?;
         self.txn.open_table(tables::GRASPS)?.remove(key)?;
+        self.txn.open_table(tables::FEATURES)?.remove(key)?;
+        self.txn.open_table(tables::EMBEDDINGS)?.remove(key)?;
         Ok(existed)
     }
 
@@ -708,6 +833,12 @@ impl WriteTx<'_> {
         }
         if let Some(b) = &obj.grasps {
             self.txn.open_table(tables::GRASPS)?.insert(rec.key.as_str(), b.as_slice())?;
+        }
+        if let Some(b) = &obj.features {
+            self.txn.open_table(tables::FEATURES)?.insert(rec.key.as_str(), b.as_slice())?;
+        }
+        if let Some(b) = &obj.embedding {
+            self.txn.open_table(tables::EMBEDDINGS)?.insert(rec.key.as_str(), b.as_slice())?;
         }
         Ok(())
     }
@@ -774,6 +905,63 @@ impl WriteTx<'_> {
     pub fn put_grasps(&mut self, key: &str, rec: &v1::GraspSetRecord) -> Result<(), StoreError> {
         let bytes = records::to_bytes(rec);
         self.txn.open_table(tables::GRASPS)?.insert(key, bytes.as_slice())?;
+        Ok(())
+    }
+
+    /// Stores an object's grasp features, replacing any older ones.
+    pub fn put_features(&mut self, key: &str, rec: &v1::FeatureSetRecord) -> Result<(), StoreError> {
+        let bytes = records::to_bytes(rec);
+        self.txn.open_table(tables::FEATURES)?.insert(key, bytes.as_slice())?;
+        Ok(())
+    }
+
+    /// Stores an object's embedding record, replacing any older one.
+    pub fn put_embedding(&mut self, key: &str, rec: &v1::EmbeddingRecord) -> Result<(), StoreError> {
+        let bytes = records::to_bytes(rec);
+        self.txn.open_table(tables::EMBEDDINGS)?.insert(key, bytes.as_slice())?;
+        Ok(())
+    }
+
+    /// Every embedding record as this transaction sees it, in key order.
+    pub fn embeddings(&self) -> Result<Vec<(String, Result<v1::EmbeddingRecord, StoreError>)>, StoreError> {
+        let t = self.txn.open_table(tables::EMBEDDINGS)?;
+        let mut out = Vec::new();
+        for item in t.iter()? {
+            let (k, v) = item?;
+            let key = k.value().to_string();
+            let rec = records::from_bytes(v.value()).map_err(|e| StoreError::corrupt("embeddings", &key, e));
+            out.push((key, rec));
+        }
+        Ok(out)
+    }
+
+    /// The similarity index as this transaction sees it.
+    pub fn similarity(&self) -> Result<Option<v1::SimilarityIndexRecord>, StoreError> {
+        let t = self.txn.open_table(tables::SIMILARITY)?;
+        let Some(v) = t.get(tables::SIMILARITY_KEY)? else { return Ok(None) };
+        records::from_bytes(v.value()).map(Some).map_err(|e| StoreError::corrupt("similarity", tables::SIMILARITY_KEY, e))
+    }
+
+    /// Replaces the similarity index, or removes it (`None`).
+    pub fn put_similarity(&mut self, rec: Option<&v1::SimilarityIndexRecord>) -> Result<(), StoreError> {
+        let mut t = self.txn.open_table(tables::SIMILARITY)?;
+        match rec {
+            Some(rec) => {
+                t.insert(tables::SIMILARITY_KEY, records::to_bytes(rec).as_slice())?;
+            }
+            None => {
+                t.remove(tables::SIMILARITY_KEY)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Stores a CNN model file under its id (once).
+    pub fn put_model(&mut self, rec: &v1::ModelRecord) -> Result<(), StoreError> {
+        let mut t = self.txn.open_table(tables::MODELS)?;
+        if t.get(rec.id.as_str())?.is_none() {
+            t.insert(rec.id.as_str(), records::to_bytes(rec).as_slice())?;
+        }
         Ok(())
     }
 

@@ -83,6 +83,30 @@ impl RecordKind for ReleaseV1 {
     const TYPE_NAME: &'static str = v1::RELEASE_TYPE;
 }
 
+#[derive(Debug)]
+pub struct FeaturesV1;
+impl RecordKind for FeaturesV1 {
+    const TYPE_NAME: &'static str = v1::FEATURES_TYPE;
+}
+
+#[derive(Debug)]
+pub struct EmbeddingV1;
+impl RecordKind for EmbeddingV1 {
+    const TYPE_NAME: &'static str = v1::EMBEDDING_TYPE;
+}
+
+#[derive(Debug)]
+pub struct SimilarityV1;
+impl RecordKind for SimilarityV1 {
+    const TYPE_NAME: &'static str = v1::SIMILARITY_TYPE;
+}
+
+#[derive(Debug)]
+pub struct ModelV1;
+impl RecordKind for ModelV1 {
+    const TYPE_NAME: &'static str = v1::MODEL_TYPE;
+}
+
 /// Database-wide metadata: `schema_version`, `tool_version`, `generation`, `created_by`.
 /// Plain bytes, not rkyv, so every version of the tool can read it (layout in `schema/v1.md`).
 pub const META: TableDefinition<&str, &[u8]> = TableDefinition::new("meta");
@@ -100,6 +124,21 @@ pub const SDFS: TableDefinition<&str, Rec<SdfV1>> = TableDefinition::new("sdf");
 /// stage, their labels.
 pub const GRASPS: TableDefinition<&str, Rec<GraspsV1>> = TableDefinition::new("grasps");
 
+/// Object key -> `FeatureSetRecord` (rkyv): depthmap-gradient features of every grasp.
+pub const FEATURES: TableDefinition<&str, Rec<FeaturesV1>> = TableDefinition::new("features");
+
+/// Object key -> `EmbeddingRecord` (rkyv): pooled CNN features and the 100-d embedding.
+pub const EMBEDDINGS: TableDefinition<&str, Rec<EmbeddingV1>> = TableDefinition::new("embeddings");
+
+/// `"default"` -> `SimilarityIndexRecord` (rkyv): the PCA and the HNSW index.
+pub const SIMILARITY: TableDefinition<&str, Rec<SimilarityV1>> = TableDefinition::new("similarity");
+
+/// Model id -> `ModelRecord` (rkyv): user-supplied CNN files (`build --model`).
+pub const MODELS: TableDefinition<&str, Rec<ModelV1>> = TableDefinition::new("models");
+
+/// The one key of `similarity`.
+pub const SIMILARITY_KEY: &str = "default";
+
 /// Release name -> `ReleaseRecord` (rkyv).
 pub const RELEASES: TableDefinition<&str, Rec<ReleaseV1>> = TableDefinition::new("releases");
 
@@ -108,4 +147,6 @@ pub const RELEASES: TableDefinition<&str, Rec<ReleaseV1>> = TableDefinition::new
 pub const BLOBS: TableDefinition<&[u8], &[u8]> = TableDefinition::new("blobs");
 
 /// Names of every table of this schema version, for `check` and the schema doc test.
-pub const ALL: &[&str] = &["meta", "objects", "meshes", "sdf", "grasps", "releases", "blobs"];
+pub const ALL: &[&str] = &[
+    "meta", "objects", "meshes", "sdf", "grasps", "features", "embeddings", "similarity", "models", "releases", "blobs",
+];
