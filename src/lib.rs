@@ -16,3 +16,4 @@ pub mod quality;
 pub mod records;
 pub mod sdf;
 pub mod store;
+pub mod viz;
