@@ -13,6 +13,7 @@ mod migrate;
 mod output;
 mod progress;
 mod release;
+mod render;
 mod rm;
 mod sdf;
 mod show;
@@ -59,6 +60,8 @@ enum Command {
     Export(export::Args),
     /// Named, reproducible versions of the dataset.
     Release(release::Args),
+    /// A picture of an object with its best grasps (PNG).
+    Render(render::Args),
     /// Upgrade the database to this version's schema.
     Migrate(migrate::Args),
 }
@@ -125,6 +128,7 @@ fn dispatch(cli: &Cli) -> anyhow::Result<i32> {
         Command::Merge(a) => merge::run(&cli.db, a),
         Command::Export(a) => export::run(&cli.db, a),
         Command::Release(a) => release::run(&cli.db, a),
+        Command::Render(a) => render::run(&cli.db, a),
         Command::Migrate(a) => migrate::run(&cli.db, a),
     }
 }
