@@ -12,6 +12,7 @@ pub mod grasp;
 pub mod math;
 pub mod mesh;
 pub mod pipeline;
+pub mod planner;
 pub mod quality;
 pub mod records;
 pub mod sdf;

@@ -3,6 +3,7 @@
 
 mod build;
 mod check;
+mod experiment;
 mod export;
 mod import;
 mod init;
@@ -11,6 +12,7 @@ mod merge;
 mod meshfile;
 mod migrate;
 mod output;
+mod plan;
 mod progress;
 mod release;
 mod render;
@@ -56,6 +58,10 @@ enum Command {
     Check(check::Args),
     /// Fold shard databases built with `build --shard` into this one.
     Merge(merge::Args),
+    /// Robust grasp planning on one object: the correlated bandit (or Thompson, uniform).
+    Plan(plan::Args),
+    /// The paper's convergence study: every policy on held-out objects, CSV and plots.
+    Experiment(experiment::Args),
     /// Grasp tables for other tools (csv, npz, ACRONYM HDF5, GraspNet, OBJ meshes).
     Export(export::Args),
     /// Named, reproducible versions of the dataset.
@@ -126,6 +132,8 @@ fn dispatch(cli: &Cli) -> anyhow::Result<i32> {
         Command::Sdf(a) => sdf::run(&cli.db, a),
         Command::Check(a) => check::run(&cli.db, a),
         Command::Merge(a) => merge::run(&cli.db, a),
+        Command::Plan(a) => plan::run(&cli.db, a),
+        Command::Experiment(a) => experiment::run(&cli.db, a),
         Command::Export(a) => export::run(&cli.db, a),
         Command::Release(a) => release::run(&cli.db, a),
         Command::Render(a) => render::run(&cli.db, a),

@@ -230,13 +230,28 @@ impl Similarity {
     /// The `k` nearest stored objects to `q`, nearest first, leaving out `exclude` and objects
     /// removed or re-imported since the index was written.
     pub fn nearest(&self, r: &ReadTx, q: &[f32], k: usize, exclude: Option<&str>) -> Result<Vec<Neighbor>, QueryError> {
+        self.nearest_where(r, q, k, exclude, &|_| true)
+    }
+
+    /// [`Self::nearest`] among the objects `allow` accepts (the experiment's prior split).
+    pub fn nearest_where(
+        &self,
+        r: &ReadTx,
+        q: &[f32],
+        k: usize,
+        exclude: Option<&str>,
+        allow: &dyn Fn(&str) -> bool,
+    ) -> Result<Vec<Neighbor>, QueryError> {
+        if k == 0 {
+            return Ok(Vec::new());
+        }
         let mut want = k + 1;
         loop {
             let hits = self.index.search(q, want);
             let mut out = Vec::with_capacity(k);
             for (id, d) in &hits {
                 let key = &self.record.keys[*id as usize];
-                if Some(key.as_str()) == exclude {
+                if Some(key.as_str()) == exclude || !allow(key) {
                     continue;
                 }
                 let Some(o) = r.object(key)? else { continue };

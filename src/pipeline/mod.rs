@@ -5,9 +5,11 @@ pub mod build;
 pub mod check;
 pub mod discover;
 pub mod embed;
+pub mod experiment;
 pub mod features;
 pub mod import;
 pub mod index;
+pub mod plan;
 pub mod shard;
 
 /// How a job tells its caller what it is doing. The cli turns this into a progress bar on a

@@ -1,0 +1,1242 @@
+//! The bandit step function (paper eqs. VI.2 - VI.5, DESIGN 2.7): [`Planner`] pulls one arm per
+//! [`Planner::step`], updates the Beta posteriors, and reports the arm with the highest 75% lower
+//! confidence bound; plus the Beta special functions it needs.
+//!
+//! # Sampling
+//!
+//! Thompson draws use [`sample_beta`]: `X / (X + Y)` for `X ~ Gamma(alpha)`, `Y ~ Gamma(beta)`,
+//! each by Marsaglia and Tsang (2000) with `rand_distr::StandardNormal` (ziggurat) and one
+//! uniform. It is exact (rejection), needs no per-distribution set-up (the parameters change
+//! every step for every arm under [`Policy::Dexnet`]), and is about twice as fast as
+//! `rand_distr::Beta` here (see `benches/bandit.rs`). Argmax ties go to the lowest index.
+//!
+//! # The reported arm
+//!
+//! `q_l = F^{-1}(0.25; alpha_l, beta_l)` ([`beta_quantile`]: inverse of the regularised
+//! incomplete beta function, continued fraction plus safeguarded Halley steps, closed forms when
+//! a parameter is 1). [`Planner::best`] returns exactly the brute-force
+//! `argmax_l q_l` (lowest index on ties) without computing all `K` quantiles:
+//!
+//! - *Independent updates* ([`Policy::Uniform`], [`Policy::Thompson`], or a kernel whose rows
+//!   are sparse): a per-arm cache of `q_l`; only arms whose counts changed are recomputed, then an
+//!   `O(K)` scan.
+//! - *Correlated updates* ([`Policy::Dexnet`] with a dense kernel, where every arm changes every
+//!   step): branch and bound with rigorous upper bounds. The arm with the best normal
+//!   approximation `mu - 0.674 sigma` gets its exact `q*`. Any other arm can only beat it if
+//!   `hi_l >= q*` for `hi = max(mean, mode) - sigma / 4` (a quarter of the mass lies between
+//!   `q` and the median, the median lies between mean and mode for `alpha, beta > 1`, and a
+//!   log-concave density, as Beta is for `alpha, beta >= 1`, never exceeds `1 / sigma`: Bobkov
+//!   1999); then if `max(mean, mode) - 0.25 / f(mode) >= q*` (the density's exact maximum: one
+//!   `ln B` and one `exp`, about `mu - 0.63 sigma`); then if `I_{q*}(alpha_l, beta_l) <= 0.25`
+//!   (one incomplete beta: `q_l >= q*` exactly when it is). Only an arm failing that last test,
+//!   or within `1e-9` of 0.25, gets its own exact `q_l`, compared as the brute force does (an
+//!   arm with bit-identical parameters shares `q*` and the tie goes to the lower index). In the
+//!   benchmark's runs about one arm in 250 reaches the incomplete beta. A test checks the result
+//!   against the brute force along many runs.
+
+use std::sync::Arc;
+
+use rand::{Rng, RngExt};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+
+use super::kernel::KernelMatrix;
+use super::{PlanError, Policy, RewardSource};
+
+pub static STAT: [std::sync::atomic::AtomicUsize; 5] = [const { std::sync::atomic::AtomicUsize::new(0) }; 5];
+/// The quantile of the posterior that is reported: `q` with `P(theta >= q) = 0.75` (the paper's
+/// "75% lower confidence bound").
+pub const LCB_QUANTILE: f64 = 0.25;
+
+/// Half-width of the band around [`LCB_QUANTILE`] within which a CDF comparison is not trusted
+/// and the exact quantile is computed instead.
+const CDF_GUARD: f64 = 1e-9;
+
+/// Added to the bounds of the branch and bound to absorb their own rounding.
+const BOUND_SLACK: f64 = 1e-12;
+
+/// One arm's standing: its 75% lower confidence bound and posterior mean.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Ranked {
+    pub arm: usize,
+    /// `q`: the 0.25 quantile of the arm's `Beta(alpha, beta)` posterior.
+    pub lcb: f64,
+    /// `alpha / (alpha + beta)`.
+    pub mean: f64,
+}
+
+/// The correlation structure of one plan: the `K x K` kernel `k(j, l)` among the candidates and
+/// their prior Beta parameters. Built once per object (normally by
+/// [`ArmModel::from_features`](super::kernel)); shared by every trial through an `Arc`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ArmModel {
+    arms: usize,
+    /// Row-major `K x K`; `None` is the identity (independent arms).
+    kernel: Option<Vec<f32>>,
+    alpha0: Vec<f64>,
+    beta0: Vec<f64>,
+    /// More than a quarter of the off-diagonal entries are non-zero: a pull changes most arms.
+    dense: bool,
+}
+
+impl ArmModel {
+    /// `arms` independent arms with `Beta(1, 1)` priors.
+    pub fn independent(arms: usize) -> Result<Self, PlanError> {
+        if arms == 0 {
+            return Err(PlanError::NoCandidates);
+        }
+        Ok(ArmModel {
+            arms,
+            kernel: None,
+            alpha0: vec![1.0; arms],
+            beta0: vec![1.0; arms],
+            dense: false,
+        })
+    }
+
+    /// A model from a square kernel (entries in `[0, 1]`, exactly 1 on the diagonal; row `j` is
+    /// used when arm `j` is pulled, so it need not be symmetric) and prior parameters (finite,
+    /// at least 1).
+    pub fn new(kernel: KernelMatrix, alpha0: Vec<f64>, beta0: Vec<f64>) -> Result<Self, PlanError> {
+        let arms = kernel.rows();
+        if arms == 0 {
+            return Err(PlanError::NoCandidates);
+        }
+        if kernel.cols() != arms {
+            return Err(PlanError::BadKernel { row: 0, col: kernel.cols(), value: f64::NAN });
+        }
+        for (what, v) in [("alpha0", &alpha0), ("beta0", &beta0)] {
+            if v.len() != arms {
+                return Err(PlanError::LengthMismatch { what, index: 0, expected: arms, found: v.len() });
+            }
+        }
+        for l in 0..arms {
+            let (a, b) = (alpha0[l], beta0[l]);
+            if !(a.is_finite() && b.is_finite() && a >= 1.0 && b >= 1.0) {
+                return Err(PlanError::BadPrior { arm: l, alpha: a, beta: b });
+            }
+        }
+        let values = kernel.into_values();
+        let mut nonzero = 0usize;
+        for (i, &k) in values.iter().enumerate() {
+            let (row, col) = (i / arms, i % arms);
+            let ok = if row == col { k == 1.0 } else { (0.0..=1.0).contains(&k) };
+            if !ok {
+                return Err(PlanError::BadKernel { row, col, value: k as f64 });
+            }
+            nonzero += (row != col && k != 0.0) as usize;
+        }
+        let dense = nonzero * 4 > arms * (arms - 1);
+        Ok(ArmModel { arms, kernel: Some(values), alpha0, beta0, dense })
+    }
+
+    /// `K`.
+    pub fn arms(&self) -> usize {
+        self.arms
+    }
+
+    /// `k(j, .)`, or `None` for independent arms.
+    pub fn kernel_row(&self, j: usize) -> Option<&[f32]> {
+        self.kernel.as_ref().and_then(|k| k.get(j * self.arms..(j + 1) * self.arms))
+    }
+
+    /// `(alpha_{l,0}, beta_{l,0})`.
+    pub fn prior(&self, l: usize) -> Option<(f64, f64)> {
+        Some((*self.alpha0.get(l)?, self.beta0[l]))
+    }
+}
+
+/// The planner for one object and one trial. See the module comment.
+#[derive(Clone, Debug)]
+pub struct Planner<R = ChaCha8Rng> {
+    policy: Policy,
+    model: Arc<ArmModel>,
+    rng: R,
+    alpha: Vec<f64>,
+    beta: Vec<f64>,
+    pulls: Vec<u32>,
+    successes: Vec<u32>,
+    iterations: u64,
+    /// Updates go through the kernel (Dexnet with a kernel).
+    correlated: bool,
+    /// `best()` by branch and bound (correlated and dense) instead of the cache.
+    bounded: bool,
+    /// Cached exact LCBs, valid where not stale.
+    lcb: Vec<f64>,
+    is_stale: Vec<bool>,
+    stale: Vec<usize>,
+    all_stale: bool,
+    best: Option<Ranked>,
+    /// Branch-and-bound upper bounds and normal approximations, reused between calls.
+    upper: Vec<f64>,
+    approx: Vec<f64>,
+}
+
+impl<R: Rng> Planner<R> {
+    /// A planner over `model.arms()` arms. [`Policy::Dexnet`] uses the model's kernel and priors;
+    /// [`Policy::Uniform`] and [`Policy::Thompson`] use only its size and start from `Beta(1, 1)`.
+    /// `rng` drives the Thompson draws (unused by [`Policy::Uniform`]).
+    pub fn new(policy: Policy, model: Arc<ArmModel>, rng: R) -> Self {
+        let k = model.arms;
+        let correlated = policy == Policy::Dexnet && model.kernel.is_some();
+        let (alpha, beta) = if policy == Policy::Dexnet {
+            (model.alpha0.clone(), model.beta0.clone())
+        } else {
+            (vec![1.0; k], vec![1.0; k])
+        };
+        Planner {
+            policy,
+            bounded: correlated && model.dense,
+            correlated,
+            model,
+            rng,
+            alpha,
+            beta,
+            pulls: vec![0; k],
+            successes: vec![0; k],
+            iterations: 0,
+            lcb: vec![0.0; k],
+            is_stale: vec![true; k],
+            stale: Vec::new(),
+            all_stale: true,
+            best: None,
+            upper: vec![0.0; k],
+            approx: vec![0.0; k],
+        }
+    }
+
+    /// A planner over `arms` independent arms with `Beta(1, 1)` priors.
+    pub fn independent(policy: Policy, arms: usize, rng: R) -> Result<Self, PlanError> {
+        Ok(Self::new(policy, Arc::new(ArmModel::independent(arms)?), rng))
+    }
+
+    /// One iteration: choose an arm ([`Self::select`]), draw its sample from `src`, update.
+    /// Returns the arm pulled.
+    pub fn step(&mut self, src: &mut impl RewardSource) -> usize {
+        let arm = self.select();
+        let s = src.sample(arm);
+        self.update(arm, s);
+        arm
+    }
+
+    /// The arm the policy pulls next (draws from the planner's stream for Thompson sampling).
+    pub fn select(&mut self) -> usize {
+        match self.policy {
+            Policy::Uniform => (self.iterations % self.alpha.len() as u64) as usize,
+            Policy::Thompson | Policy::Dexnet => {
+                thompson_argmax(&mut self.rng, &self.alpha, &self.beta)
+            }
+        }
+    }
+
+    /// Records sample `success` of `arm` (for callers that draw samples themselves).
+    pub fn observe(&mut self, arm: usize, success: bool) -> Result<(), PlanError> {
+        if arm >= self.alpha.len() {
+            return Err(PlanError::ArmOutOfRange { arm, arms: self.alpha.len() });
+        }
+        self.update(arm, success);
+        Ok(())
+    }
+
+    fn update(&mut self, arm: usize, s: bool) {
+        self.iterations += 1;
+        self.pulls[arm] += 1;
+        self.successes[arm] += s as u32;
+        self.best = None;
+        let row = if self.correlated { self.model.kernel_row(arm) } else { None };
+        match row {
+            Some(row) => {
+                let target = if s { &mut self.alpha } else { &mut self.beta };
+                for (t, &k) in target.iter_mut().zip(row) {
+                    *t += k as f64;
+                }
+                if self.bounded {
+                    self.all_stale = true;
+                } else if !self.all_stale {
+                    for (l, &k) in row.iter().enumerate() {
+                        if k != 0.0 && !self.is_stale[l] {
+                            self.is_stale[l] = true;
+                            self.stale.push(l);
+                        }
+                    }
+                }
+            }
+            None => {
+                if s {
+                    self.alpha[arm] += 1.0;
+                } else {
+                    self.beta[arm] += 1.0;
+                }
+                if !self.all_stale && !self.is_stale[arm] {
+                    self.is_stale[arm] = true;
+                    self.stale.push(arm);
+                }
+            }
+        }
+    }
+
+    /// The arm with the highest 75% lower confidence bound (lowest index on ties): exactly the
+    /// brute-force argmax of [`beta_quantile`]`(0.25, alpha_l, beta_l)`, computed incrementally
+    /// (see the module comment) and cached until the next update.
+    pub fn best(&mut self) -> Ranked {
+        if let Some(b) = self.best {
+            return b;
+        }
+        let b = if self.bounded { self.best_bounded() } else { self.best_cached() };
+        self.best = Some(b);
+        b
+    }
+
+    fn ranked_arm(&self, arm: usize, lcb: f64) -> Ranked {
+        let (a, b) = (self.alpha[arm], self.beta[arm]);
+        Ranked { arm, lcb, mean: a / (a + b) }
+    }
+
+    fn best_cached(&mut self) -> Ranked {
+        if self.all_stale {
+            for l in 0..self.alpha.len() {
+                self.lcb[l] = lcb_exact(self.alpha[l], self.beta[l]);
+                self.is_stale[l] = false;
+            }
+            self.stale.clear();
+            self.all_stale = false;
+        } else {
+            for l in self.stale.drain(..) {
+                self.lcb[l] = lcb_exact(self.alpha[l], self.beta[l]);
+                self.is_stale[l] = false;
+            }
+        }
+        let mut arm = 0;
+        for (l, &q) in self.lcb.iter().enumerate() {
+            if q > self.lcb[arm] {
+                arm = l;
+            }
+        }
+        self.ranked_arm(arm, self.lcb[arm])
+    }
+
+    fn best_bounded(&mut self) -> Ranked {
+        STAT[4].fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        // Cheap upper bounds and normal approximations for every arm (a branch-free pass the
+        // compiler vectorises), then the rare arms with a parameter exactly 1 (closed form).
+        for (((u, m), &a), &b) in
+            self.upper.iter_mut().zip(self.approx.iter_mut()).zip(&self.alpha).zip(&self.beta)
+        {
+            (*u, *m) = moment_bounds(a, b);
+        }
+        for l in 0..self.alpha.len() {
+            let (a, b) = (self.alpha[l], self.beta[l]);
+            if !(a > 1.0 && b > 1.0) {
+                let q = lcb_exact(a, b);
+                (self.upper[l], self.approx[l]) = (q, q);
+            }
+        }
+        // The best approximation is the first contender; its exact LCB is the bar.
+        let mut first = 0;
+        for (l, &m) in self.approx.iter().enumerate() {
+            if m > self.approx[first] {
+                first = l;
+            }
+        }
+        let mut best = first;
+        let mut q_best = lcb_exact(self.alpha[first], self.beta[first]);
+        for l in 0..self.alpha.len() {
+            if l == first || self.upper[l] < q_best {
+                continue;
+            }
+            let (a, b) = (self.alpha[l], self.beta[l]);
+            let q = if a == self.alpha[best] && b == self.beta[best] {
+                q_best
+            } else {
+                STAT[0].fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                if a <= self.alpha[best] && b >= self.beta[best] { STAT[3].fetch_add(1, std::sync::atomic::Ordering::Relaxed); }
+                if l > best && a <= self.alpha[best] && b >= self.beta[best] {
+                    // Dominated (q increases with alpha, decreases with beta), and a rounding
+                    // tie would go to `best` anyway.
+                    continue;
+                }
+                let ln_b = ln_beta(a, b);
+                // The exact density maximum improves on Binet's bound only for small parameters.
+                if a.min(b) < 20.0 && lcb_upper_tight(a, b, ln_b) < q_best {
+                    continue;
+                }
+                STAT[1].fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                if cdf_with(q_best, a, b, ln_b) > LCB_QUANTILE + CDF_GUARD {
+                    continue; // q_l < q_best
+                }
+                STAT[2].fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                lcb_exact(a, b)
+            };
+            if q > q_best || (q == q_best && l < best) {
+                best = l;
+                q_best = q;
+            }
+        }
+        self.ranked_arm(best, q_best)
+    }
+
+    /// Every arm, best first (by LCB, then lowest index): `K` exact quantiles, for reports.
+    pub fn ranked(&self) -> Vec<Ranked> {
+        let mut out: Vec<Ranked> = (0..self.alpha.len())
+            .map(|l| self.ranked_arm(l, lcb_exact(self.alpha[l], self.beta[l])))
+            .collect();
+        out.sort_by(|x, y| y.lcb.total_cmp(&x.lcb).then(x.arm.cmp(&y.arm)));
+        out
+    }
+
+    pub fn policy(&self) -> Policy {
+        self.policy
+    }
+
+    pub fn arms(&self) -> usize {
+        self.alpha.len()
+    }
+
+    /// Samples observed so far.
+    pub fn iterations(&self) -> u64 {
+        self.iterations
+    }
+
+    /// Times each arm was pulled.
+    pub fn pulls(&self) -> &[u32] {
+        &self.pulls
+    }
+
+    /// Successes observed on each arm (its own samples, not the kernel's shares).
+    pub fn successes(&self) -> &[u32] {
+        &self.successes
+    }
+
+    /// The current `(alpha, beta)` of `arm`.
+    pub fn posterior(&self, arm: usize) -> Option<(f64, f64)> {
+        Some((*self.alpha.get(arm)?, self.beta[arm]))
+    }
+
+    pub fn model(&self) -> &Arc<ArmModel> {
+        &self.model
+    }
+}
+
+/// One Thompson round: a draw from every posterior, the argmax (lowest index on ties).
+fn thompson_argmax<R: Rng + ?Sized>(rng: &mut R, alpha: &[f64], beta: &[f64]) -> usize {
+    let mut arm = 0;
+    let mut top = f64::NEG_INFINITY;
+    for (l, (&a, &b)) in alpha.iter().zip(beta).enumerate() {
+        let t = sample_beta(rng, a, b);
+        if t > top {
+            top = t;
+            arm = l;
+        }
+    }
+    arm
+}
+
+/// One draw from `Beta(a, b)`, `a, b > 0`, as `X / (X + Y)` with Marsaglia-Tsang gammas
+/// (shape below 1 boosted by `U^(1/a)`). NaN for non-positive or NaN parameters.
+pub fn sample_beta<R: Rng + ?Sized>(rng: &mut R, a: f64, b: f64) -> f64 {
+    if !(a > 0.0 && b > 0.0) {
+        return f64::NAN;
+    }
+    let x = sample_gamma(rng, a);
+    let y = sample_gamma(rng, b);
+    x / (x + y)
+}
+
+fn sample_gamma<R: Rng + ?Sized>(rng: &mut R, a: f64) -> f64 {
+    if a < 1.0 {
+        let g = gamma_ge1(rng, a + 1.0);
+        let u: f64 = rng.random();
+        return g * u.powf(1.0 / a);
+    }
+    gamma_ge1(rng, a)
+}
+
+/// Marsaglia and Tsang (2000), "A simple method for generating gamma variables", `a >= 1`.
+#[inline]
+fn gamma_ge1<R: Rng + ?Sized>(rng: &mut R, a: f64) -> f64 {
+    let d = a - 1.0 / 3.0;
+    let c = 1.0 / (3.0 * d.sqrt());
+    loop {
+        let x: f64 = StandardNormal.sample(rng);
+        let v = 1.0 + c * x;
+        if v <= 0.0 {
+            continue;
+        }
+        let v = v * v * v;
+        let u: f64 = rng.random();
+        let x2 = x * x;
+        if u < 1.0 - 0.0331 * x2 * x2 || u.ln() < 0.5 * x2 + d * (1.0 - v + v.ln()) {
+            return d * v;
+        }
+    }
+}
+
+/// The exact LCB `q = F^{-1}(0.25; a, b)`.
+#[inline]
+fn lcb_exact(a: f64, b: f64) -> f64 {
+    beta_quantile(LCB_QUANTILE, a, b)
+}
+
+/// `(hi, approx)` for `a, b > 1`: an upper bound `hi >= lcb_exact(a, b)` from closed forms
+/// alone, and the normal approximation `mu - 0.674 sigma`. No branches, no `ln` or `exp`:
+/// `q < median - 0.25 / sup f` (a quarter of the mass lies between them), `median <=
+/// max(mean, mode)` for `a, b > 1`, and `sup f <= min(1 / sigma, S)`: `1 / sigma` holds for any
+/// log-concave density (Bobkov 1999; Beta with `a, b >= 1` is log-concave), and `S` is the
+/// density at the mode with Binet's remainders bounded, `(N + 1) sqrt(N / (2 pi A B)) e^{1/(12
+/// N)}` for `A = a - 1`, `B = b - 1`, `N = A + B` (from `Gamma(x + 1) = sqrt(2 pi x) (x / e)^x
+/// e^{mu(x)}`, `0 < mu(x) < 1 / (12 x)`; `e^t <= 1 / (1 - t)`), nearly exact for large `a, b`,
+/// where `hi` is about `mu - 0.627 sigma`.
+#[inline]
+fn moment_bounds(a: f64, b: f64) -> (f64, f64) {
+    let n = a + b;
+    let (n1, n2) = (n + 1.0, n - 2.0);
+    let r = 1.0 / (n * n1 * n2);
+    let mu = a * (n1 * n2) * r;
+    let mode = (a - 1.0) * (n * n1) * r;
+    let var = mu * (1.0 - mu) * (n * n2) * r;
+    let sd = var.sqrt();
+    // 1 / S = sqrt(2 pi A B / N) (1 - 1 / (12 N)) / (N + 1), with N = n - 2; used only where
+    // 1 / (12 N) < 1/2 (else 1 / S = 0: no information).
+    const TWO_PI: f64 = 2.0 * std::f64::consts::PI;
+    let t = 1.0 / (12.0 * n2);
+    let inv_s = (TWO_PI * (a - 1.0) * (b - 1.0) / n2).sqrt() * (1.0 - t) / n1;
+    let inv_s = if t < 0.5 { inv_s } else { 0.0 };
+    let inv_f = sd.max(inv_s); // 1 / min(1 / sigma, S)
+    let hi = (mu.max(mode) - 0.25 * inv_f).min(1.0) + BOUND_SLACK;
+    (hi, mu - 0.6744897501960817 * sd)
+}
+
+/// A tighter upper bound for `a, b > 1`: `max(mean, mode) - 0.25 / f(mode)` with the density's
+/// exact maximum `f(mode)` (one `exp`, given `ln B(a, b)`), nearly `mu - 0.63 sigma` for large
+/// `a + b`.
+#[inline]
+fn lcb_upper_tight(a: f64, b: f64, ln_b: f64) -> f64 {
+    if !(a > 1.0 && b > 1.0) {
+        return 1.0;
+    }
+    let n = a + b;
+    let mode = (a - 1.0) / (n - 2.0);
+    let f_max = ((a - 1.0) * mode.ln() + (b - 1.0) * (-mode).ln_1p() - ln_b).exp();
+    let f_max = f_max * (1.0 + 1e-10); // covers its rounding
+    ((a / n).max(mode) - 0.25 / f_max).min(1.0) + BOUND_SLACK
+}
+
+/// `I_x(a, b)` given `ln B(a, b)`.
+#[inline]
+fn cdf_with(x: f64, a: f64, b: f64, ln_b: f64) -> f64 {
+    if x <= 0.0 {
+        0.0
+    } else if x >= 1.0 {
+        1.0
+    } else {
+        inc_beta(x, a, b, ln_b).0
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Beta special functions.
+
+const LN_SQRT_2PI: f64 = 0.918_938_533_204_672_8;
+
+/// Stirling's series `ln Gamma(x) - ((x - 1/2) ln x - x + ln sqrt(2 pi))` for `x >= 10`
+/// (terms to `x^-13`; truncation error below `1e-16` there).
+fn lgamma_correction(x: f64) -> f64 {
+    const C: [f64; 7] = [
+        1.0 / 12.0,
+        -1.0 / 360.0,
+        1.0 / 1260.0,
+        -1.0 / 1680.0,
+        1.0 / 1188.0,
+        -691.0 / 360360.0,
+        1.0 / 156.0,
+    ];
+    let t = 1.0 / x;
+    let t2 = t * t;
+    t * (C[0] + t2 * (C[1] + t2 * (C[2] + t2 * (C[3] + t2 * (C[4] + t2 * (C[5] + t2 * C[6]))))))
+}
+
+/// `ln Gamma(x)` for `x > 0` (Stirling's series, shifted up to `x >= 10` by the recurrence);
+/// about 1e-15 relative. NaN for `x <= 0`.
+pub fn ln_gamma(x: f64) -> f64 {
+    if !(x > 0.0) {
+        return f64::NAN;
+    }
+    if x.is_infinite() {
+        return f64::INFINITY;
+    }
+    let mut y = x;
+    let mut prod = 1.0;
+    while y < 10.0 {
+        prod *= y;
+        y += 1.0;
+    }
+    (y - 0.5) * y.ln() - y + LN_SQRT_2PI + lgamma_correction(y) - prod.ln()
+}
+
+/// `ln B(a, b)` for `a, b > 0`, without the cancellation of `ln Gamma(a) + ln Gamma(b) -
+/// ln Gamma(a + b)` for large arguments (the algorithm of R's `lbeta`).
+pub fn ln_beta(a: f64, b: f64) -> f64 {
+    if !(a > 0.0 && b > 0.0) {
+        return f64::NAN;
+    }
+    let (p, q) = if a < b { (a, b) } else { (b, a) };
+    if p >= 10.0 {
+        let corr = lgamma_correction(p) + lgamma_correction(q) - lgamma_correction(p + q);
+        let r = p / (p + q);
+        -0.5 * q.ln() + LN_SQRT_2PI + corr + (p - 0.5) * r.ln() + q * (-r).ln_1p()
+    } else if q >= 10.0 {
+        let corr = lgamma_correction(q) - lgamma_correction(p + q);
+        ln_gamma(p) + corr + p - p * (p + q).ln() + (q - 0.5) * (-p / (p + q)).ln_1p()
+    } else {
+        ln_gamma(p) + ln_gamma(q) - ln_gamma(p + q)
+    }
+}
+
+/// The continued fraction of the incomplete beta function (DLMF 8.17.22; Numerical Recipes
+/// `betacf`), `1 / (1 + d_1 / (1 + d_2 / (1 + ...)))` with `d_{2m} = m (b - m) x / ((a + 2m - 1)
+/// (a + 2m))` and `d_{2m+1} = -(a + m) (a + b + m) x / ((a + 2m) (a + 2m + 1))`, converging fast
+/// for `x < (a + 1) / (a + b + 2)`. Evaluated by the forward recurrence of its convergents,
+/// renormalised after every pair of terms (as in Numerical Recipes' 2nd edition): the terms do
+/// not depend on the running value, so their divisions overlap, and the dependent chain is one
+/// division per pair instead of modified Lentz's four. Falls back to Lentz if a convergent's
+/// denominator vanishes.
+fn beta_cf(a: f64, b: f64, x: f64) -> f64 {
+    const EPS: f64 = 1e-15;
+    const MAX_TERMS: usize = 100_000;
+    let qab = a + b;
+    // Convergents of g = 1 + d_1 / (1 + d_2 / ...): numerators `p`, denominators `q`; h = q / p.
+    let (mut p2, mut q2) = (1.0, 1.0); // n - 2 = 0: g_0 = 1
+    let d1 = -qab * x / (a + 1.0);
+    let (mut p1, mut q1) = (1.0 + d1, 1.0); // n - 1 = 1
+    let mut h = q1 / p1;
+    if !(p1 != 0.0 && h.is_finite()) {
+        return beta_cf_lentz(a, b, x);
+    }
+    p2 /= p1;
+    q2 /= p1;
+    q1 = h;
+    p1 = 1.0;
+    for m in 1..=MAX_TERMS {
+        let m = m as f64;
+        let m2 = 2.0 * m;
+        let even = m * (b - m) * x / ((a + m2 - 1.0) * (a + m2));
+        let odd = -(a + m) * (qab + m) * x / ((a + m2) * (a + m2 + 1.0));
+        let (pe, qe) = (p1 + even * p2, q1 + even * q2);
+        let (po, qo) = (pe + odd * p1, qe + odd * q1);
+        if !(po != 0.0 && po.is_finite()) {
+            return beta_cf_lentz(a, b, x);
+        }
+        let r = 1.0 / po;
+        let next = qo * r;
+        (p2, q2) = (pe * r, qe * r);
+        (p1, q1) = (1.0, next);
+        let done = (next - h).abs() <= EPS * next.abs();
+        h = next;
+        if done {
+            break;
+        }
+    }
+    h
+}
+
+/// The same continued fraction by modified Lentz (Numerical Recipes 3rd ed. `betacf`).
+fn beta_cf_lentz(a: f64, b: f64, x: f64) -> f64 {
+    const EPS: f64 = 1e-15;
+    const TINY: f64 = 1e-300;
+    const MAX_TERMS: usize = 100_000;
+    let guard = |v: f64| if v.abs() < TINY { TINY } else { v };
+    let (qab, qap, qam) = (a + b, a + 1.0, a - 1.0);
+    let mut c = 1.0;
+    let mut d = 1.0 / guard(1.0 - qab * x / qap);
+    let mut h = d;
+    for m in 1..=MAX_TERMS {
+        let m = m as f64;
+        let m2 = 2.0 * m;
+        let aa = m * (b - m) * x / ((qam + m2) * (a + m2));
+        d = 1.0 / guard(1.0 + aa * d);
+        c = guard(1.0 + aa / c);
+        h *= d * c;
+        let aa = -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2));
+        d = 1.0 / guard(1.0 + aa * d);
+        c = guard(1.0 + aa / c);
+        let del = d * c;
+        h *= del;
+        if (del - 1.0).abs() < EPS {
+            break;
+        }
+    }
+    h
+}
+
+/// `(I_x(a, b), x^a (1 - x)^b / B(a, b))` for `0 < x < 1`, given `ln B(a, b)`.
+#[inline]
+fn inc_beta(x: f64, a: f64, b: f64, ln_b: f64) -> (f64, f64) {
+    let front = (a * x.ln() + b * (-x).ln_1p() - ln_b).exp();
+    let i = if x < (a + 1.0) / (a + b + 2.0) {
+        front * beta_cf(a, b, x) / a
+    } else {
+        1.0 - front * beta_cf(b, a, 1.0 - x) / b
+    };
+    (i.clamp(0.0, 1.0), front)
+}
+
+/// The regularised incomplete beta function `I_x(a, b)`: the CDF of `Beta(a, b)` at `x`
+/// (`a, b > 0`; NaN otherwise).
+pub fn beta_cdf(x: f64, a: f64, b: f64) -> f64 {
+    if !(a > 0.0 && b > 0.0) || x.is_nan() {
+        return f64::NAN;
+    }
+    if x <= 0.0 {
+        return 0.0;
+    }
+    if x >= 1.0 {
+        return 1.0;
+    }
+    inc_beta(x, a, b, ln_beta(a, b)).0
+}
+
+/// The `p` quantile of `Beta(a, b)`: `x` with `I_x(a, b) = p`, for `a, b > 0` (NaN otherwise),
+/// to about 1e-14 relative. Closed forms when `a` or `b` is 1; otherwise Numerical Recipes'
+/// starting guess and Halley steps on `I_x - p`, each kept inside the bracket the iterates have
+/// established (bisecting when a step leaves it), stopping when a step is below `1e-15 x`.
+pub fn beta_quantile(p: f64, a: f64, b: f64) -> f64 {
+    if !(a > 0.0 && b > 0.0) || p.is_nan() {
+        return f64::NAN;
+    }
+    if p <= 0.0 {
+        return 0.0;
+    }
+    if p >= 1.0 {
+        return 1.0;
+    }
+    if b == 1.0 {
+        return p.powf(1.0 / a); // I_x(a, 1) = x^a
+    }
+    if a == 1.0 {
+        return -((-p).ln_1p() / b).exp_m1(); // I_x(1, b) = 1 - (1 - x)^b
+    }
+    let ln_b = ln_beta(a, b);
+    let mut x = quantile_guess(p, a, b);
+    if !(x > 0.0 && x < 1.0) {
+        x = 0.5;
+    }
+    let (a1, b1) = (a - 1.0, b - 1.0);
+    let (mut lo, mut hi) = (0.0f64, 1.0f64);
+    for _ in 0..200 {
+        let (f, front) = inc_beta(x, a, b, ln_b);
+        let err = f - p;
+        if err == 0.0 {
+            return x;
+        }
+        if err < 0.0 {
+            lo = x;
+        } else {
+            hi = x;
+        }
+        let pdf = front / (x * (1.0 - x));
+        let mut next = f64::NAN;
+        if pdf > 0.0 && pdf.is_finite() {
+            let u = err / pdf;
+            // Halley's factor, kept within [0.5, 1.5] so that far from the root (where it
+            // could shrink the step to nothing) the step stays Newton's.
+            let halley = 1.0 - 0.5 * (u * (a1 / x - b1 / (1.0 - x))).clamp(-1.0, 1.0);
+            next = x - u / halley;
+        }
+        if !(next > lo && next < hi) {
+            next = 0.5 * (lo + hi);
+        }
+        let step = (next - x).abs();
+        x = next;
+        if step <= 1e-15 * x || hi - lo <= 4.0 * f64::EPSILON * x {
+            break;
+        }
+    }
+    x
+}
+
+/// Numerical Recipes (3rd ed., `Beta::invbetai`) starting point for the quantile.
+fn quantile_guess(p: f64, a: f64, b: f64) -> f64 {
+    if a >= 1.0 && b >= 1.0 {
+        let pp = if p < 0.5 { p } else { 1.0 - p };
+        let t = (-2.0 * pp.ln()).sqrt();
+        let mut z = (2.30753 + t * 0.27061) / (1.0 + t * (0.99229 + t * 0.04481)) - t;
+        if p < 0.5 {
+            z = -z;
+        }
+        let al = (z * z - 3.0) / 6.0;
+        let h = 2.0 / (1.0 / (2.0 * a - 1.0) + 1.0 / (2.0 * b - 1.0));
+        let w = z * (al + h).sqrt() / h
+            - (1.0 / (2.0 * b - 1.0) - 1.0 / (2.0 * a - 1.0)) * (al + 5.0 / 6.0 - 2.0 / (3.0 * h));
+        a / (a + b * (2.0 * w).exp())
+    } else {
+        let lna = (a / (a + b)).ln();
+        let lnb = (b / (a + b)).ln();
+        let t = (a * lna).exp() / a;
+        let u = (b * lnb).exp() / b;
+        let w = t + u;
+        if p < t / w {
+            (a * w * p).powf(1.0 / a)
+        } else {
+            1.0 - (b * w * (1.0 - p)).powf(1.0 / b)
+        }
+    }
+}
+
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    // Reference values from scipy 1.17.1 (`scipy.stats.beta.ppf(p, a, b)`,
+    // `scipy.special.betainc(a, b, x)`, `gammaln(x)`, `betaln(a, b)`), printed with Python's
+    // `repr` in a venv under this crate's `.venv`.
+    const PPF: [(f64, f64, f64, f64); 62] = [
+        (0.25, 1.5, 1.5, 0.2980136233502414),
+        (0.01, 1.5, 1.5, 0.032833503301595936),
+        (0.5, 1.5, 1.5, 0.5),
+        (0.975, 1.5, 1.5, 0.9391697240799026),
+        (0.25, 2.0, 3.0, 0.24302208375607628),
+        (0.01, 2.0, 3.0, 0.04199863562170072),
+        (0.5, 2.0, 3.0, 0.3857275681323895),
+        (0.975, 2.0, 3.0, 0.8058795503167565),
+        (0.25, 1.0, 7.3, 0.03864208874123207),
+        (0.01, 1.0, 7.3, 0.0013758110391209576),
+        (0.5, 1.0, 7.3, 0.09058311317517949),
+        (0.975, 1.0, 7.3, 0.39669110673918223),
+        (0.25, 7.3, 1.0, 0.8270390740421484),
+        (0.01, 7.3, 1.0, 0.5321418281213919),
+        (0.5, 7.3, 1.0, 0.9094168868248205),
+        (0.975, 7.3, 1.0, 0.9965378143595918),
+        (0.25, 1.25, 40.5, 0.010791924095785064),
+        (0.01, 1.25, 40.5, 0.0006916113488414352),
+        (0.5, 1.25, 40.5, 0.022799282780177073),
+        (0.975, 1.25, 40.5, 0.09813820375502105),
+        (0.25, 40.5, 1.25, 0.9584260576595408),
+        (0.01, 40.5, 1.25, 0.8808098115275376),
+        (0.5, 40.5, 1.25, 0.9772007172198229),
+        (0.975, 40.5, 1.25, 0.9985410693242658),
+        (0.25, 3.7, 2.2, 0.4986166092297779),
+        (0.01, 3.7, 2.2, 0.18726300014666533),
+        (0.5, 3.7, 2.2, 0.6423284362696081),
+        (0.975, 3.7, 2.2, 0.9303479279541566),
+        (0.25, 12.5, 87.25, 0.10178020511266109),
+        (0.01, 12.5, 87.25, 0.060138835489400654),
+        (0.5, 12.5, 87.25, 0.12280714218114959),
+        (0.975, 12.5, 87.25, 0.19663021428409583),
+        (0.25, 150.0, 150.0, 0.4805203254790542),
+        (0.01, 150.0, 150.0, 0.43309070362771196),
+        (0.5, 150.0, 150.0, 0.5),
+        (0.975, 150.0, 150.0, 0.5564453140258343),
+        (0.25, 1000.5, 13.75, 0.9841980944334908),
+        (0.01, 1000.5, 13.75, 0.9766288814724947),
+        (0.5, 1000.5, 13.75, 0.9867616890596927),
+        (0.975, 1000.5, 13.75, 0.9926083658058792),
+        (0.25, 2.6, 2400.0, 0.0005889369865532428),
+        (0.01, 2.6, 2400.0, 0.00012774499762156633),
+        (0.5, 2.6, 2400.0, 0.0009472932416339313),
+        (0.975, 2.6, 2400.0, 0.002737192105748592),
+        (0.25, 3000.25, 1999.75, 0.5953842671088851),
+        (0.01, 3000.25, 1999.75, 0.5838776550114408),
+        (0.5, 3000.25, 1999.75, 0.6000633410407417),
+        (0.975, 3000.25, 1999.75, 0.6135888715187923),
+        (0.25, 1.0001, 1.0001, 0.25001308024055974),
+        (0.01, 1.0001, 1.0001, 0.010003610465146664),
+        (0.5, 1.0001, 1.0001, 0.4999999999999997),
+        (0.975, 1.0001, 1.0001, 0.9749932460768711),
+        (0.25, 55.5, 4.5, 0.905276677568526),
+        (0.01, 55.5, 4.5, 0.8274883016495326),
+        (0.5, 55.5, 4.5, 0.929698865526459),
+        (0.975, 55.5, 4.5, 0.9766847207173046),
+        (0.25, 0.5, 0.5, 0.14644660940672624),
+        (0.9, 0.5, 0.5, 0.9755282581475768),
+        (0.25, 0.3, 2.0, 0.0041181161550032964),
+        (0.9, 0.3, 2.0, 0.40822369358398575),
+        (0.25, 4.0, 0.6, 0.8077275721402797),
+        (0.9, 4.0, 0.6, 0.9952672678026843),
+    ];
+    const CDF: [(f64, f64, f64, f64); 7] = [
+        (0.3, 2.5, 3.5, 0.29675298929566646),
+        (0.01, 1.2, 30.0, 0.18393548833144616),
+        (0.999, 50.0, 0.9, 0.9315181985367156),
+        (0.5, 500.0, 500.0, 0.5),
+        (0.2, 0.5, 0.5, 0.2951672353008665),
+        (0.6, 2000.0, 1333.0, 0.4962381645142894),
+        (0.05, 1.0, 1.0, 0.05),
+    ];
+    const LGAMMA: [(f64, f64); 10] = [
+        (0.5, 0.5723649429247),
+        (1.0, 0.0),
+        (1.5, -0.12078223763524526),
+        (2.0, 0.0),
+        (3.3, 0.9870985778947343),
+        (9.99, 12.779315214350195),
+        (10.0, 12.801827480081469),
+        (25.5, 56.38916764371994),
+        (1000.25, 5906.9472682711175),
+        (1000000.0, 12815504.569147611),
+    ];
+    const LBETA: [(f64, f64, f64); 6] = [
+        (1.0, 1.0, 0.0),
+        (2.5, 7.5, -4.982780372849818),
+        (12.0, 3.0, -6.9957661563048505),
+        (15.5, 10000.0, -116.23459315997025),
+        (3000.25, 1999.75, -3367.5829689922684),
+        (0.3, 0.7, 1.3566652413497424),
+    ];
+
+    fn close(got: f64, want: f64, rel: f64, abs: f64) -> bool {
+        (got - want).abs() <= rel * want.abs() + abs
+    }
+
+    #[test]
+    fn special_functions_match_scipy() {
+        for (x, want) in LGAMMA {
+            assert!(close(ln_gamma(x), want, 1e-14, 1e-14), "ln_gamma({x}) = {} vs {want}", ln_gamma(x));
+        }
+        for (a, b, want) in LBETA {
+            assert!(close(ln_beta(a, b), want, 1e-14, 1e-14), "ln_beta({a}, {b}) = {} vs {want}", ln_beta(a, b));
+        }
+        for (x, a, b, want) in CDF {
+            let got = beta_cdf(x, a, b);
+            assert!(close(got, want, 1e-12, 1e-14), "I_{x}({a}, {b}) = {got} vs {want}");
+        }
+        for (p, a, b, want) in PPF {
+            let got = beta_quantile(p, a, b);
+            assert!(close(got, want, 1e-12, 1e-300), "F^-1({p}; {a}, {b}) = {got} vs {want}");
+        }
+    }
+
+    #[test]
+    fn continued_fraction_evaluations_agree() {
+        let mut rng = ChaCha8Rng::seed_from_u64(6);
+        for _ in 0..5000 {
+            let a = (rng.random::<f64>() * 8.0).exp() * 0.5;
+            let b = (rng.random::<f64>() * 8.0).exp() * 0.5;
+            let x = rng.random::<f64>() * (a + 1.0) / (a + b + 2.0);
+            let (r, l) = (beta_cf(a, b, x), beta_cf_lentz(a, b, x));
+            assert!((r - l).abs() <= 1e-13 * l.abs(), "cf({a}, {b}, {x}): {r} vs {l}");
+        }
+    }
+
+    #[test]
+    fn quantile_inverts_the_cdf_and_edge_cases() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        for _ in 0..3000 {
+            let a = (rng.random::<f64>() * 9.0).exp(); // 1 .. 8100
+            let b = (rng.random::<f64>() * 9.0).exp();
+            let p = rng.random::<f64>().clamp(1e-6, 1.0 - 1e-6);
+            let x = beta_quantile(p, a, b);
+            assert!(x > 0.0 && x < 1.0, "{p} {a} {b} -> {x}");
+            let f = beta_cdf(x, a, b);
+            let pdf = (((a - 1.0) * x.ln() + (b - 1.0) * (-x).ln_1p()) - ln_beta(a, b)).exp();
+            // |F(x) - p| within what a few ulps of x and the CDF's own rounding allow.
+            // The CDF's own relative rounding grows with a + b (its exponent is ~(a + b) in size).
+            let tol = 1e-13 + 1e-16 * (a + b) + 4.0 * f64::EPSILON * x * pdf;
+            assert!((f - p).abs() <= tol, "{p} {a} {b}: F({x}) = {f}");
+        }
+        assert_eq!(beta_quantile(0.0, 2.0, 3.0), 0.0);
+        assert_eq!(beta_quantile(1.0, 2.0, 3.0), 1.0);
+        assert!(beta_quantile(0.5, 0.0, 3.0).is_nan());
+        assert!(beta_quantile(f64::NAN, 2.0, 3.0).is_nan());
+        assert!(beta_cdf(0.5, -1.0, 3.0).is_nan());
+        assert_eq!(beta_cdf(-0.5, 2.0, 3.0), 0.0);
+        assert_eq!(beta_cdf(1.5, 2.0, 3.0), 1.0);
+        assert_eq!(beta_quantile(0.3, 1.0, 1.0), 0.3);
+        assert!(ln_gamma(0.0).is_nan() && ln_beta(1.0, -2.0).is_nan());
+    }
+
+    #[test]
+    fn lcb_upper_bounds_hold() {
+        let mut rng = ChaCha8Rng::seed_from_u64(8);
+        for i in 0..20000 {
+            let (a, b) = if i % 4 == 0 {
+                (1.0 + rng.random::<f64>() * 3.0, 1.0 + rng.random::<f64>() * 3.0)
+            } else {
+                (1.0 + (rng.random::<f64>() * 9.0).exp(), 1.0 + (rng.random::<f64>() * 9.0).exp())
+            };
+            let q = lcb_exact(a, b);
+            let (hi, approx) = moment_bounds(a, b);
+            let tight = lcb_upper_tight(a, b, ln_beta(a, b));
+            assert!(q <= tight && tight <= hi + 1e-9, "Beta({a}, {b}): {q} <= {tight} <= {hi}");
+            assert!(approx <= hi);
+            // Bobkov's sup f <= 1 / sigma for log-concave densities, at the mode.
+            let mode = (a - 1.0) / (a + b - 2.0);
+            let f = ((a - 1.0) * mode.ln() + (b - 1.0) * (-mode).ln_1p() - ln_beta(a, b)).exp();
+            let sd = (a * b / ((a + b).powi(2) * (a + b + 1.0))).sqrt();
+            assert!(f * sd <= 1.0, "Beta({a}, {b}): sigma sup f = {}", f * sd);
+        }
+    }
+
+    #[test]
+    fn beta_sampler_has_the_right_distribution() {
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        for (a, b) in [(1.0, 1.0), (2.5, 7.5), (40.0, 3.0), (0.4, 0.8), (1500.0, 900.0)] {
+            let n = 40000;
+            let xs: Vec<f64> = (0..n).map(|_| sample_beta(&mut rng, a, b)).collect();
+            let mean = xs.iter().sum::<f64>() / n as f64;
+            let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n as f64;
+            let (m, v) = (a / (a + b), a * b / ((a + b).powi(2) * (a + b + 1.0)));
+            assert!((mean - m).abs() < 5.0 * (v / n as f64).sqrt(), "Beta({a}, {b}) mean {mean} vs {m}");
+            assert!((var / v - 1.0).abs() < 0.05, "Beta({a}, {b}) var {var} vs {v}");
+            // Kolmogorov-Smirnov distance against the exact CDF (critical value ~1.63 / sqrt(n) at 1%).
+            let mut sorted = xs;
+            sorted.sort_by(f64::total_cmp);
+            let ks = sorted
+                .iter()
+                .enumerate()
+                .map(|(i, &x)| {
+                    let f = beta_cdf(x, a, b);
+                    (f - i as f64 / n as f64).abs().max((f - (i + 1) as f64 / n as f64).abs())
+                })
+                .fold(0.0, f64::max);
+            assert!(ks < 1.63 / (n as f64).sqrt(), "Beta({a}, {b}) KS {ks}");
+        }
+        assert!(sample_beta(&mut rng, 0.0, 1.0).is_nan());
+    }
+
+    /// Bernoulli arms with their own stream.
+    struct Arms {
+        p: Vec<f64>,
+        rng: ChaCha8Rng,
+    }
+
+    impl Arms {
+        fn new(p: Vec<f64>, seed: u64) -> Self {
+            Arms { p, rng: ChaCha8Rng::seed_from_u64(seed) }
+        }
+    }
+
+    impl RewardSource for Arms {
+        fn sample(&mut self, arm: usize) -> bool {
+            self.rng.random::<f64>() < self.p[arm]
+        }
+    }
+
+    fn brute_best<R: Rng>(p: &Planner<R>) -> Ranked {
+        let mut best: Option<Ranked> = None;
+        for l in 0..p.arms() {
+            let (a, b) = p.posterior(l).unwrap();
+            let q = beta_quantile(LCB_QUANTILE, a, b);
+            if best.is_none_or(|r| q > r.lcb) {
+                best = Some(Ranked { arm: l, lcb: q, mean: a / (a + b) });
+            }
+        }
+        best.unwrap()
+    }
+
+    fn planner(policy: Policy, model: &Arc<ArmModel>, seed: u64) -> Planner {
+        Planner::new(policy, model.clone(), ChaCha8Rng::seed_from_u64(seed))
+    }
+
+    /// An SE kernel over random 1-D positions, priors from pseudo-observations, arm
+    /// probabilities smooth in the position.
+    fn smooth_model(k: usize, width: f64, seed: u64, with_priors: bool) -> (Arc<ArmModel>, Vec<f64>) {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let x: Vec<f64> = (0..k).map(|_| rng.random()).collect();
+        let mut kernel = Vec::with_capacity(k * k);
+        for i in 0..k {
+            for j in 0..k {
+                kernel.push((-(x[i] - x[j]).powi(2) / (2.0 * width * width)).exp() as f32);
+            }
+        }
+        let p: Vec<f64> = x.iter().map(|&t| 0.5 + 0.4 * (6.0 * t).sin()).collect();
+        let (mut a0, mut b0) = (vec![1.0; k], vec![1.0; k]);
+        if with_priors {
+            for l in 0..k {
+                let w = rng.random::<f64>() * 30.0;
+                a0[l] += w * p[l];
+                b0[l] += w * (1.0 - p[l]);
+            }
+        }
+        let km = KernelMatrix::new(k, k, kernel).unwrap();
+        (Arc::new(ArmModel::new(km, a0, b0).unwrap()), p)
+    }
+
+    #[test]
+    fn best_equals_brute_force_argmax() {
+        for (seed, policy, width, priors) in [
+            (1, Policy::Dexnet, 0.05, true),
+            (2, Policy::Dexnet, 0.2, false),
+            (3, Policy::Dexnet, 0.01, true),
+            (4, Policy::Thompson, 0.1, false),
+            (5, Policy::Uniform, 0.1, false),
+        ] {
+            let (model, p) = smooth_model(80, width, seed, priors);
+            let mut pl = planner(policy, &model, seed);
+            let mut src = Arms::new(p, 100 + seed);
+            for t in 0..600 {
+                if t > 0 {
+                    pl.step(&mut src);
+                }
+                let b = pl.best();
+                assert_eq!(b, brute_best(&pl), "{policy} seed {seed} iteration {t}");
+                assert_eq!(b, pl.ranked()[0]);
+                assert_eq!(pl.best(), b); // cached
+            }
+        }
+    }
+
+    #[test]
+    fn best_breaks_ties_by_lowest_index() {
+        // Clusters of identical arms (kernel 1 within a cluster): every member has the same
+        // posterior, so the lowest index of the best cluster must win, as in the brute force.
+        let k = 24;
+        let cluster = |l: usize| l % 3;
+        let kernel: Vec<f32> =
+            (0..k * k).map(|i| (cluster(i / k) == cluster(i % k)) as u8 as f32).collect();
+        let model = Arc::new(ArmModel::new(KernelMatrix::new(k, k, kernel).unwrap(), vec![1.0; k], vec![1.0; k]).unwrap());
+        let p: Vec<f64> = (0..k).map(|l| [0.3, 0.5, 0.7][cluster(l)]).collect();
+        let mut pl = planner(Policy::Dexnet, &model, 1);
+        let mut src = Arms::new(p, 2);
+        for _ in 0..300 {
+            pl.step(&mut src);
+            let b = pl.best();
+            assert_eq!(b, brute_best(&pl));
+            assert!(b.arm < 3);
+        }
+        // The whole best cluster ranks first, in index order.
+        let c = pl.best().arm;
+        let r = pl.ranked();
+        let top: Vec<usize> = r.iter().take(8).map(|r| r.arm).collect();
+        assert_eq!(top, (0..8).map(|i| c + 3 * i).collect::<Vec<_>>());
+        assert!(r[..8].iter().all(|x| x.lcb == r[0].lcb) && r[8].lcb < r[0].lcb);
+    }
+
+    #[test]
+    fn thompson_concentrates_on_the_best_arm() {
+        let mut pulls = [0u32; 3];
+        for seed in 0..10 {
+            let mut pl = Planner::independent(Policy::Thompson, 3, ChaCha8Rng::seed_from_u64(seed)).unwrap();
+            let mut src = Arms::new(vec![0.2, 0.5, 0.8], 50 + seed);
+            for _ in 0..1000 {
+                pl.step(&mut src);
+            }
+            assert_eq!(pl.best().arm, 2, "seed {seed}");
+            assert!(pl.pulls()[2] > 850, "seed {seed}: {:?}", pl.pulls());
+            for (t, n) in pulls.iter_mut().zip(pl.pulls()) {
+                *t += n;
+            }
+            assert_eq!(pl.iterations(), 1000);
+            assert_eq!(pl.pulls().iter().sum::<u32>(), 1000);
+        }
+        assert!(pulls[0] < pulls[1] && pulls[1] < pulls[2], "{pulls:?}");
+    }
+
+    #[test]
+    fn uniform_cycles() {
+        let mut pl = Planner::independent(Policy::Uniform, 7, ChaCha8Rng::seed_from_u64(0)).unwrap();
+        let mut src = Arms::new(vec![0.5; 7], 1);
+        let arms: Vec<usize> = (0..30).map(|_| pl.step(&mut src)).collect();
+        let want: Vec<usize> = (0..30).map(|t| t % 7).collect();
+        assert_eq!(arms, want);
+        assert_eq!(pl.pulls(), [5, 5, 4, 4, 4, 4, 4]);
+        for l in 0..7 {
+            let (a, b) = pl.posterior(l).unwrap();
+            assert_eq!(a + b, 2.0 + pl.pulls()[l] as f64);
+            assert_eq!(a, 1.0 + pl.successes()[l] as f64);
+        }
+    }
+
+    #[test]
+    fn dexnet_with_identity_kernel_is_thompson() {
+        let k = 40;
+        let model = Arc::new(ArmModel::new(KernelMatrix::identity(k), vec![1.0; k], vec![1.0; k]).unwrap());
+        let p: Vec<f64> = (0..k).map(|l| (l as f64 * 0.37).sin().abs()).collect();
+        for seed in 0..4 {
+            let mut d = planner(Policy::Dexnet, &model, seed);
+            let mut t = planner(Policy::Thompson, &model, seed);
+            let (mut sd, mut st) = (Arms::new(p.clone(), seed + 9), Arms::new(p.clone(), seed + 9));
+            for _ in 0..1500 {
+                assert_eq!(d.step(&mut sd), t.step(&mut st));
+                assert_eq!(d.best(), t.best());
+            }
+            for l in 0..k {
+                assert_eq!(d.posterior(l), t.posterior(l));
+            }
+        }
+        // And the independent model with Dexnet likewise.
+        let ind = Arc::new(ArmModel::independent(k).unwrap());
+        let mut d = planner(Policy::Dexnet, &ind, 3);
+        let mut t = planner(Policy::Thompson, &model, 3);
+        let (mut sd, mut st) = (Arms::new(p.clone(), 1), Arms::new(p, 1));
+        for _ in 0..500 {
+            assert_eq!(d.step(&mut sd), t.step(&mut st));
+            assert_eq!(d.best(), t.best());
+        }
+    }
+
+    /// Iterations until `best()` reports an optimal arm and keeps doing so to the end (`t_max`
+    /// if it never settles).
+    fn time_to_find<R: Rng>(mut pl: Planner<R>, src: &mut Arms, optimal: impl Fn(usize) -> bool, t_max: usize) -> usize {
+        let mut found = t_max;
+        for t in 0..t_max {
+            pl.step(src);
+            if optimal(pl.best().arm) {
+                found = found.min(t + 1);
+            } else {
+                found = t_max;
+            }
+        }
+        found
+    }
+
+    #[test]
+    fn perfect_prior_finds_the_best_arm_sooner_than_thompson() {
+        // 30 arms in 3 clusters of identical grasps (kernel 1 within a cluster, 0 across).
+        let k = 30;
+        let cluster = |l: usize| l % 3;
+        let kernel: Vec<f32> =
+            (0..k * k).map(|i| (cluster(i / k) == cluster(i % k)) as u8 as f32).collect();
+        let model = Arc::new(ArmModel::new(KernelMatrix::new(k, k, kernel).unwrap(), vec![1.0; k], vec![1.0; k]).unwrap());
+        let p: Vec<f64> = (0..k).map(|l| [0.55, 0.75, 0.65][cluster(l)]).collect();
+        let optimal = |arm: usize| cluster(arm) == 1;
+        let (mut dex, mut ts) = (0, 0);
+        let seeds = 20;
+        for seed in 0..seeds {
+            dex += time_to_find(planner(Policy::Dexnet, &model, seed), &mut Arms::new(p.clone(), 1000 + seed), optimal, 600);
+            ts += time_to_find(planner(Policy::Thompson, &model, seed), &mut Arms::new(p.clone(), 1000 + seed), optimal, 600);
+        }
+        let (dex, ts) = (dex as f64 / seeds as f64, ts as f64 / seeds as f64);
+        assert!(dex * 2.0 < ts, "mean iterations to find: dexnet {dex}, thompson {ts}");
+    }
+
+    #[test]
+    fn bad_inputs_are_clean_errors() {
+        assert_eq!(ArmModel::independent(0), Err(PlanError::NoCandidates));
+        assert!(Planner::independent(Policy::Thompson, 0, ChaCha8Rng::seed_from_u64(0)).is_err());
+        let km = |v: Vec<f32>| KernelMatrix::new(2, 2, v).unwrap();
+        let ones = || vec![1.0; 2];
+        assert!(matches!(
+            ArmModel::new(km(vec![1.0, 0.5, 0.5, 0.9]), ones(), ones()),
+            Err(PlanError::BadKernel { row: 1, col: 1, .. })
+        ));
+        assert!(matches!(
+            ArmModel::new(km(vec![1.0, f32::NAN, 0.5, 1.0]), ones(), ones()),
+            Err(PlanError::BadKernel { row: 0, col: 1, .. })
+        ));
+        assert!(matches!(
+            ArmModel::new(km(vec![1.0, 1.5, 0.5, 1.0]), ones(), ones()),
+            Err(PlanError::BadKernel { row: 0, col: 1, .. })
+        ));
+        assert!(matches!(
+            ArmModel::new(km(vec![1.0, 0.5, 0.5, 1.0]), vec![1.0, 0.5], ones()),
+            Err(PlanError::BadPrior { arm: 1, .. })
+        ));
+        assert!(matches!(
+            ArmModel::new(km(vec![1.0, 0.5, 0.5, 1.0]), vec![1.0], ones()),
+            Err(PlanError::LengthMismatch { .. })
+        ));
+        assert!(matches!(
+            ArmModel::new(KernelMatrix::new(2, 3, vec![1.0; 6]).unwrap(), ones(), ones()),
+            Err(PlanError::BadKernel { .. })
+        ));
+        assert_eq!(ArmModel::new(KernelMatrix::identity(0), vec![], vec![]), Err(PlanError::NoCandidates));
+        let mut pl = Planner::independent(Policy::Dexnet, 2, ChaCha8Rng::seed_from_u64(0)).unwrap();
+        assert_eq!(pl.observe(2, true), Err(PlanError::ArmOutOfRange { arm: 2, arms: 2 }));
+        pl.observe(1, true).unwrap();
+        assert_eq!(pl.posterior(1), Some((2.0, 1.0)));
+        assert_eq!(pl.posterior(2), None);
+        assert_eq!(pl.best().arm, 1);
+    }
+}
