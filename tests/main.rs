@@ -5,6 +5,7 @@ mod common;
 mod export;
 mod hostile;
 mod import;
+mod plan;
 mod release;
 mod schema;
 mod sdf;

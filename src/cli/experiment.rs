@@ -38,7 +38,7 @@ pub struct Args {
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Bandwidths C_g,C_d,C_s instead of fitting (and storing) them.
-    #[arg(long, value_name = "G,D,S", value_delimiter = ',', num_args = 3)]
+    #[arg(long, value_name = "G,D,S", value_delimiter = ',')]
     bandwidths: Option<Vec<f64>>,
     /// Where the results go.
     #[arg(long, default_value = "experiment")]
@@ -89,6 +89,9 @@ fn at(curve: &[f64], t: usize) -> f64 {
 pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     if args.iterations == 0 || args.trials == 0 || args.test == 0 {
         bail!("--iterations, --trials and --test must be at least 1");
+    }
+    if args.bandwidths.as_ref().is_some_and(|v| v.len() != 3) {
+        bail!("--bandwidths takes three numbers C_g,C_d,C_s");
     }
     let bandwidths = args.bandwidths.as_ref().map(|v| Bandwidths { grasp: v[0], gradient: v[1], shape: v[2] });
     if let Some(b) = &bandwidths {

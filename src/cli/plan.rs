@@ -50,7 +50,7 @@ pub struct Args {
     seed: u64,
     /// Kernel bandwidths C_g,C_d,C_s (default: those `dexnet experiment` fitted and stored, else
     /// built-in defaults).
-    #[arg(long, value_name = "G,D,S", value_delimiter = ',', num_args = 3)]
+    #[arg(long, value_name = "G,D,S", value_delimiter = ',')]
     bandwidths: Option<Vec<f64>>,
     /// K: candidates to sample when the object has no stored grasps (and for --mesh).
     #[arg(long, default_value_t = SamplerParams::default().num_grasps)]
@@ -106,6 +106,7 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     let dbs = db.display().to_string();
     let sim = Similarity::load(&r, &dbs).ok();
     let bandwidths = match &args.bandwidths {
+        Some(v) if v.len() != 3 => bail!("--bandwidths takes three numbers C_g,C_d,C_s, not {}", v.len()),
         Some(v) => Bandwidths { grasp: v[0], gradient: v[1], shape: v[2] },
         None => plan::stored_bandwidths(&r)?.unwrap_or_default(),
     };

@@ -68,7 +68,12 @@ pub struct FitOptions {
 
 impl Default for FitOptions {
     fn default() -> Self {
-        FitOptions { grid_points: 7, ranges: None, tolerance: 0.01, max_evaluations: 400 }
+        FitOptions {
+            grid_points: 7,
+            ranges: None,
+            tolerance: 0.01,
+            max_evaluations: 400,
+        }
     }
 }
 
@@ -155,7 +160,11 @@ impl FitData {
             for o in &v.priors {
                 let shape_sq = shape_distance_sq(&v.features.embedding, &o.features.embedding);
                 samples[2].push(shape_sq.sqrt());
-                blocks.push(Block { start, len: o.pf.len(), shape_sq });
+                blocks.push(Block {
+                    start,
+                    len: o.pf.len(),
+                    shape_sq,
+                });
                 start += o.pf.len();
             }
             let mut dist = Vec::with_capacity(v.features.grasps.len() * p_total);
@@ -173,7 +182,12 @@ impl FitData {
                 samples[1].push((d.gradients[0].min(d.gradients[1]) as f64).sqrt());
             }
             let pf = v.priors.iter().flat_map(|o| o.pf.iter().copied()).collect();
-            out.push(Object { counts: v.counts.clone(), blocks, pf, dist });
+            out.push(Object {
+                counts: v.counts.clone(),
+                blocks,
+                pf,
+                dist,
+            });
         }
         if grasps == 0 {
             return Err(PlanError::NoValidationData);
@@ -184,10 +198,18 @@ impl FitData {
                 m
             } else {
                 let pos: Vec<f64> = s.iter().copied().filter(|&x| x > 0.0).collect();
-                if pos.is_empty() { 0.0 } else { pos.iter().sum::<f64>() / pos.len() as f64 }
+                if pos.is_empty() {
+                    0.0
+                } else {
+                    pos.iter().sum::<f64>() / pos.len() as f64
+                }
             }
         });
-        Ok(FitData { objects: out, ln_binomials, scales })
+        Ok(FitData {
+            objects: out,
+            ln_binomials,
+            scales,
+        })
     }
 
     /// Median distance of each map `[grasp, gradient, shape]` over the validation-prior pairs.
@@ -220,8 +242,17 @@ impl FitData {
         let mut ll = self.ln_binomials;
         let mut it = sums.iter();
         for o in &self.objects {
-            let factors: Vec<f64> =
-                o.blocks.iter().map(|b| if ws == 0.0 { 1.0 } else { (-ws * b.shape_sq).exp() }).collect();
+            let factors: Vec<f64> = o
+                .blocks
+                .iter()
+                .map(|b| {
+                    if ws == 0.0 {
+                        1.0
+                    } else {
+                        (-ws * b.shape_sq).exp()
+                    }
+                })
+                .collect();
             for &(z, n) in &o.counts {
                 let (mut a, mut b) = (1.0, 1.0);
                 for f in &factors {
@@ -253,7 +284,11 @@ impl FitData {
         let ranges = match opts.ranges {
             Some(r) => r,
             None => std::array::from_fn(|i| {
-                let m = if fixed[i] { default_c[i] } else { self.scales[i] };
+                let m = if fixed[i] {
+                    default_c[i]
+                } else {
+                    self.scales[i]
+                };
                 (m / 32.0, 4.0 * m)
             }),
         };
@@ -271,10 +306,16 @@ impl FitData {
                 return vec![default_c[i].ln()];
             }
             let (lo, hi) = (ranges[i].0.ln(), ranges[i].1.ln());
-            (0..g).map(|t| lo + (hi - lo) * t as f64 / (g - 1) as f64).collect()
+            (0..g)
+                .map(|t| lo + (hi - lo) * t as f64 / (g - 1) as f64)
+                .collect()
         };
         let axes = [axis(0), axis(1), axis(2)];
-        let to_bw = |x: [f64; 3]| Bandwidths { grasp: x[0].exp(), gradient: x[1].exp(), shape: x[2].exp() };
+        let to_bw = |x: [f64; 3]| Bandwidths {
+            grasp: x[0].exp(),
+            gradient: x[1].exp(),
+            shape: x[2].exp(),
+        };
 
         // Coarse grid: one pass of exponentials per (C_g, C_d).
         let mut grid = Vec::new();
@@ -297,7 +338,11 @@ impl FitData {
 
         // Coordinate refinement, reusing the sums while only C_s moves.
         let spacing: [f64; 3] = std::array::from_fn(|i| {
-            if axes[i].len() > 1 { axes[i][1] - axes[i][0] } else { 0.0 }
+            if axes[i].len() > 1 {
+                axes[i][1] - axes[i][0]
+            } else {
+                0.0
+            }
         });
         let mut step = spacing;
         let (mut x, mut ll_x) = best;
@@ -339,7 +384,13 @@ impl FitData {
                 step = step.map(|s| s * 0.5);
             }
         }
-        Ok(Fit { bandwidths: to_bw(x), log_likelihood: ll_x, grid, evaluations, fixed })
+        Ok(Fit {
+            bandwidths: to_bw(x),
+            log_likelihood: ll_x,
+            grid,
+            evaluations,
+            fixed,
+        })
     }
 }
 
@@ -364,7 +415,10 @@ mod tests {
         // Isotropic noise of total length `scale`.
         let n: Vec<f64> = x.iter().map(|_| normal(rng)).collect();
         let norm = n.iter().map(|v| v * v).sum::<f64>().sqrt();
-        x.iter().zip(&n).map(|(a, v)| a + (scale * v / norm) as f32).collect()
+        x.iter()
+            .zip(&n)
+            .map(|(a, v)| a + (scale * v / norm) as f32)
+            .collect()
     }
 
     /// Validation objects whose labels are drawn from the prior model at `truth`: prior grasps
@@ -398,11 +452,21 @@ mod tests {
                             let (sg, sd) = (spread(&mut rng) * c[0], spread(&mut rng) * c[1]);
                             let params = perturb(&mut rng, &src.params, sg);
                             let gradients = perturb(&mut rng, &src.gradients, sd);
-                            let g = GraspFeatures { params: params.try_into().unwrap(), gradients };
-                            grasps.push(if rng.random::<bool>() { g.reversed() } else { g });
+                            let g = GraspFeatures {
+                                params: params.try_into().unwrap(),
+                                gradients,
+                            };
+                            grasps.push(if rng.random::<bool>() {
+                                g.reversed()
+                            } else {
+                                g
+                            });
                             pf.push((quality[j] + 0.1 * normal(&mut rng)).clamp(0.0, 1.0));
                         }
-                        PriorObject { features: ObjectFeatures { embedding, grasps }, pf }
+                        PriorObject {
+                            features: ObjectFeatures { embedding, grasps },
+                            pf,
+                        }
                     })
                     .collect();
                 let counts = features
@@ -412,7 +476,8 @@ mod tests {
                         let (mut a, mut b) = (1.0, 1.0);
                         for o in &priors {
                             for (h, &p) in o.features.grasps.iter().zip(&o.pf) {
-                                let k = kernel(g, &features.embedding, h, &o.features.embedding, truth);
+                                let k =
+                                    kernel(g, &features.embedding, h, &o.features.embedding, truth);
                                 a += k * p;
                                 b += k * (1.0 - p);
                             }
@@ -422,7 +487,11 @@ mod tests {
                         (z, 100)
                     })
                     .collect();
-                ValidationObject { features, counts, priors }
+                ValidationObject {
+                    features,
+                    counts,
+                    priors,
+                }
             })
             .collect()
     }
@@ -430,20 +499,35 @@ mod tests {
     #[test]
     fn beta_binomial_is_a_distribution() {
         // sum_z exp(L) over z = 0..=N is 1 for one grasp with a fixed prior.
-        let g = GraspFeatures { params: [0.0; 8], gradients: vec![0.0, 0.0] };
-        let h = GraspFeatures { params: [0.01; 8], gradients: vec![0.5, -0.5] };
+        let g = GraspFeatures {
+            params: [0.0; 8],
+            gradients: vec![0.0, 0.0],
+        };
+        let h = GraspFeatures {
+            params: [0.01; 8],
+            gradients: vec![0.5, -0.5],
+        };
         let prior = PriorObject {
-            features: ObjectFeatures { embedding: vec![0.0], grasps: vec![h.clone(), h] },
+            features: ObjectFeatures {
+                embedding: vec![0.0],
+                grasps: vec![h.clone(), h],
+            },
             pf: vec![0.9, 0.6],
         };
         let total: f64 = (0..=12)
             .map(|z| {
                 let v = ValidationObject {
-                    features: ObjectFeatures { embedding: vec![0.0], grasps: vec![g.clone()] },
+                    features: ObjectFeatures {
+                        embedding: vec![0.0],
+                        grasps: vec![g.clone()],
+                    },
                     counts: vec![(z, 12)],
                     priors: vec![prior.clone()],
                 };
-                FitData::new(&[v]).unwrap().log_likelihood(&Bandwidths::default()).exp()
+                FitData::new(&[v])
+                    .unwrap()
+                    .log_likelihood(&Bandwidths::default())
+                    .exp()
             })
             .sum();
         assert!((total - 1.0).abs() < 1e-12, "{total}");
@@ -451,26 +535,50 @@ mod tests {
 
     #[test]
     fn recovers_a_known_bandwidth() {
-        let truth = Bandwidths { grasp: 0.03, gradient: 1.5, shape: 0.8 };
-        let data = FitData::new(&synthetic(11, &truth, 16)).unwrap();
+        let truth = Bandwidths {
+            grasp: 0.03,
+            gradient: 1.5,
+            shape: 0.8,
+        };
+        // 48 objects x 30 grasps x 3 priors x 30 grasps: over seeds 20-27 every fitted bandwidth
+        // fell within a factor 1.65 of the truth (16 objects: within 2.5).
+        let data = FitData::new(&synthetic(11, &truth, 48)).unwrap();
         let fit = data.fit(&FitOptions::default()).unwrap();
         let b = fit.bandwidths;
-        for (got, want, name) in
-            [(b.grasp, truth.grasp, "C_g"), (b.gradient, truth.gradient, "C_d"), (b.shape, truth.shape, "C_s")]
-        {
-            assert!(got / want < 2.0 && want / got < 2.0, "{name}: fitted {got}, true {want} ({b:?})");
+        for (got, want, name) in [
+            (b.grasp, truth.grasp, "C_g"),
+            (b.gradient, truth.gradient, "C_d"),
+            (b.shape, truth.shape, "C_s"),
+        ] {
+            assert!(
+                got / want < 2.0 && want / got < 2.0,
+                "{name}: fitted {got}, true {want} ({b:?})"
+            );
         }
         // It beats every grid point, and its own neighbours 10% away along each axis.
         assert_eq!(fit.grid.len(), 7 * 7 * 7);
         for (bw, ll) in &fit.grid {
-            assert!(fit.log_likelihood >= *ll, "grid point {bw:?} has {ll} > {}", fit.log_likelihood);
+            assert!(
+                fit.log_likelihood >= *ll,
+                "grid point {bw:?} has {ll} > {}",
+                fit.log_likelihood
+            );
         }
         assert_eq!(data.log_likelihood(&b), fit.log_likelihood);
         for f in [1.1, 1.0 / 1.1] {
             for n in [
-                Bandwidths { grasp: b.grasp * f, ..b },
-                Bandwidths { gradient: b.gradient * f, ..b },
-                Bandwidths { shape: b.shape * f, ..b },
+                Bandwidths {
+                    grasp: b.grasp * f,
+                    ..b
+                },
+                Bandwidths {
+                    gradient: b.gradient * f,
+                    ..b
+                },
+                Bandwidths {
+                    shape: b.shape * f,
+                    ..b
+                },
             ] {
                 assert!(data.log_likelihood(&n) < fit.log_likelihood, "{n:?}");
             }
@@ -478,7 +586,11 @@ mod tests {
         // And the truth scores far above bandwidths 4x off.
         let at_truth = data.log_likelihood(&truth);
         for f in [4.0, 0.25] {
-            let off = Bandwidths { grasp: truth.grasp * f, gradient: truth.gradient * f, shape: truth.shape * f };
+            let off = Bandwidths {
+                grasp: truth.grasp * f,
+                gradient: truth.gradient * f,
+                shape: truth.shape * f,
+            };
             assert!(data.log_likelihood(&off) < at_truth - 5.0);
         }
         // Deterministic.
@@ -487,7 +599,11 @@ mod tests {
 
     #[test]
     fn uninformative_map_is_fixed() {
-        let truth = Bandwidths { grasp: 0.03, gradient: 1.5, shape: 0.8 };
+        let truth = Bandwidths {
+            grasp: 0.03,
+            gradient: 1.5,
+            shape: 0.8,
+        };
         let mut objs = synthetic(12, &truth, 3);
         for v in &mut objs {
             v.features.embedding.clear();
@@ -495,25 +611,48 @@ mod tests {
                 o.features.embedding.clear();
             }
         }
-        let fit = fit_bandwidths(&objs, &FitOptions { grid_points: 3, ..Default::default() }).unwrap();
+        let fit = fit_bandwidths(
+            &objs,
+            &FitOptions {
+                grid_points: 3,
+                ..Default::default()
+            },
+        )
+        .unwrap();
         assert_eq!(fit.fixed, [false, false, true]);
         assert_eq!(fit.bandwidths.shape, Bandwidths::default().shape);
     }
 
     #[test]
     fn bad_inputs_are_clean_errors() {
-        assert_eq!(fit_bandwidths(&[], &FitOptions::default()), Err(PlanError::NoValidationData));
+        assert_eq!(
+            fit_bandwidths(&[], &FitOptions::default()),
+            Err(PlanError::NoValidationData)
+        );
         let truth = Bandwidths::default();
         let mut objs = synthetic(13, &truth, 1);
         objs[0].counts[3] = (5, 4);
         assert_eq!(
             fit_bandwidths(&objs, &FitOptions::default()),
-            Err(PlanError::BadCounts { index: 3, z: 5, n: 4 })
+            Err(PlanError::BadCounts {
+                index: 3,
+                z: 5,
+                n: 4
+            })
         );
         objs[0].counts.pop();
-        assert!(matches!(FitData::new(&objs), Err(PlanError::LengthMismatch { .. })));
+        assert!(matches!(
+            FitData::new(&objs),
+            Err(PlanError::LengthMismatch { .. })
+        ));
         let objs = synthetic(13, &truth, 1);
-        let opts = FitOptions { ranges: Some([(0.0, 1.0), (1.0, 2.0), (1.0, 2.0)]), ..Default::default() };
-        assert!(matches!(fit_bandwidths(&objs, &opts), Err(PlanError::BadBandwidth { name: "C_g", .. })));
+        let opts = FitOptions {
+            ranges: Some([(0.0, 1.0), (1.0, 2.0), (1.0, 2.0)]),
+            ..Default::default()
+        };
+        assert!(matches!(
+            fit_bandwidths(&objs, &opts),
+            Err(PlanError::BadBandwidth { name: "C_g", .. })
+        ));
     }
 }

@@ -32,10 +32,16 @@
 //!
 //! # Cost
 //!
-//! Squared distances are accumulated directly as `sum (a_i - b_i)^2` in eight `f32` lanes (no
-//! `|a|^2 + |b|^2 - 2 a.b` cancellation), all four contact pairings of `phi_d` in one pass; the
-//! kernel is rounded once to `f32`. The prior kernel costs `K P (3 * 676)` flops, about 1.3 G for
-//! `K = 250`, `P = 2500`; the candidate kernel is computed on one triangle and mirrored.
+//! Squared distances are accumulated directly as `sum (a_i - b_i)^2` in sixteen `f32` lanes
+//! (no `|a|^2 + |b|^2 - 2 a.b` cancellation; sixteen independent sums keep the vector units
+//! busy), one pass per contact pairing of `phi_d` (four: both orders); the kernel is rounded
+//! once to `f32`. The prior kernel costs `K P (4 * 338 * 3)` flops, about 2.5 G for `K = 250`,
+//! `P = 2500` (0.2 to 0.3 s on one core of the development machine, SSE2 only); the candidate
+//! kernel is computed on one triangle and mirrored (about 10 ms). Single-threaded: callers
+//! parallelise over objects.
+
+// Negated comparisons (`!(a > b)`) are deliberate: they are true for NaN too.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 use super::PlanError;
 use super::bandit::ArmModel;
@@ -65,7 +71,11 @@ impl GraspFeatures {
         let norm = |v: [f64; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
         let n = norm(axis);
         let arm = |c: [f64; 3]| {
-            norm([c[0] - center_of_mass[0], c[1] - center_of_mass[1], c[2] - center_of_mass[2]])
+            norm([
+                c[0] - center_of_mass[0],
+                c[1] - center_of_mass[1],
+                c[2] - center_of_mass[2],
+            ])
         };
         let params = [
             center[0] as f32,
@@ -143,14 +153,22 @@ impl Default for Bandwidths {
     /// `C_d = 10` (a typical distance between two 676-value gradient vectors of unrelated
     /// surfaces is 10 to 20), `C_s = 1`.
     fn default() -> Self {
-        Bandwidths { grasp: 0.1, gradient: 10.0, shape: 1.0 }
+        Bandwidths {
+            grasp: 0.1,
+            gradient: 10.0,
+            shape: 1.0,
+        }
     }
 }
 
 impl Bandwidths {
     /// Fails unless every bandwidth is positive (infinity allowed: that map is ignored).
     pub fn validate(&self) -> Result<(), PlanError> {
-        for (name, value) in [("C_g", self.grasp), ("C_d", self.gradient), ("C_s", self.shape)] {
+        for (name, value) in [
+            ("C_g", self.grasp),
+            ("C_d", self.gradient),
+            ("C_s", self.shape),
+        ] {
             if !(value > 0.0) {
                 return Err(PlanError::BadBandwidth { name, value });
             }
@@ -186,7 +204,10 @@ impl GraspDistance {
     pub fn between(a: &GraspFeatures, b: &GraspFeatures) -> Self {
         let (same, rev) = gradient_sq(&a.gradients, &b.gradients);
         GraspDistance {
-            params: [params_sq(&a.params, &b.params, false), params_sq(&a.params, &b.params, true)],
+            params: [
+                params_sq(&a.params, &b.params, false),
+                params_sq(&a.params, &b.params, true),
+            ],
             gradients: [same, rev],
         }
     }
@@ -211,9 +232,15 @@ fn sq(x: f32) -> f32 {
 fn params_sq(a: &[f32; GRASP_PARAMS], b: &[f32; GRASP_PARAMS], rev: bool) -> f32 {
     let c = sq(a[0] - b[0]) + sq(a[1] - b[1]) + sq(a[2] - b[2]);
     let (v, m) = if rev {
-        (sq(a[3] + b[3]) + sq(a[4] + b[4]) + sq(a[5] + b[5]), sq(a[6] - b[7]) + sq(a[7] - b[6]))
+        (
+            sq(a[3] + b[3]) + sq(a[4] + b[4]) + sq(a[5] + b[5]),
+            sq(a[6] - b[7]) + sq(a[7] - b[6]),
+        )
     } else {
-        (sq(a[3] - b[3]) + sq(a[4] - b[4]) + sq(a[5] - b[5]), sq(a[6] - b[6]) + sq(a[7] - b[7]))
+        (
+            sq(a[3] - b[3]) + sq(a[4] - b[4]) + sq(a[5] - b[5]),
+            sq(a[6] - b[6]) + sq(a[7] - b[7]),
+        )
     };
     c + v + m
 }
@@ -234,7 +261,8 @@ fn lanes_sum(acc: &[f32; LANES]) -> f32 {
     v[0]
 }
 
-/// `|x - y|^2` over the common prefix, in eight `f32` lanes (a loop LLVM vectorises cleanly).
+/// `|x - y|^2` over the common prefix, in [`LANES`] `f32` lanes (a loop LLVM vectorises
+/// cleanly), summed pairwise in a fixed order.
 #[inline]
 fn sq_dist(x: &[f32], y: &[f32]) -> f32 {
     let n = x.len().min(y.len());
@@ -258,7 +286,10 @@ fn sq_dist(x: &[f32], y: &[f32]) -> f32 {
 fn gradient_sq(a: &[f32], b: &[f32]) -> (f32, f32) {
     let (a0, a1) = a.split_at(a.len() / 2);
     let (b0, b1) = b.split_at(b.len() / 2);
-    (sq_dist(a0, b0) + sq_dist(a1, b1), sq_dist(a0, b1) + sq_dist(a1, b0))
+    (
+        sq_dist(a0, b0) + sq_dist(a1, b1),
+        sq_dist(a0, b1) + sq_dist(a1, b0),
+    )
 }
 
 /// `|a - b|^2` over the common prefix, in `f64` (embeddings).
@@ -281,7 +312,11 @@ pub fn kernel(
 }
 
 fn shape_term(ws: f64, a: &[f32], b: &[f32]) -> f64 {
-    if ws == 0.0 { 0.0 } else { ws * shape_distance_sq(a, b) }
+    if ws == 0.0 {
+        0.0
+    } else {
+        ws * shape_distance_sq(a, b)
+    }
 }
 
 /// A dense row-major `f32` matrix of kernel values.
@@ -312,7 +347,11 @@ impl KernelMatrix {
         for i in 0..n {
             values[i * n + i] = 1.0;
         }
-        KernelMatrix { rows: n, cols: n, values }
+        KernelMatrix {
+            rows: n,
+            cols: n,
+            values,
+        }
     }
 
     pub fn rows(&self) -> usize {
@@ -324,11 +363,17 @@ impl KernelMatrix {
     }
 
     pub fn get(&self, row: usize, col: usize) -> Option<f32> {
-        if row < self.rows && col < self.cols { Some(self.values[row * self.cols + col]) } else { None }
+        if row < self.rows && col < self.cols {
+            Some(self.values[row * self.cols + col])
+        } else {
+            None
+        }
     }
 
     pub fn row(&self, row: usize) -> Option<&[f32]> {
-        self.values.get(row * self.cols..(row + 1) * self.cols).filter(|_| row < self.rows)
+        self.values
+            .get(row * self.cols..(row + 1) * self.cols)
+            .filter(|_| row < self.rows)
     }
 
     pub fn values(&self) -> &[f32] {
@@ -351,8 +396,11 @@ pub(crate) struct Shape {
 /// sizes the priors must match.
 pub(crate) fn check_candidates(cands: &ObjectFeatures) -> Result<Shape, PlanError> {
     let first = cands.grasps.first().ok_or(PlanError::NoCandidates)?;
-    let shape = Shape { gradients: first.gradients.len(), embedding: cands.embedding.len() };
-    if shape.gradients % 2 != 0 {
+    let shape = Shape {
+        gradients: first.gradients.len(),
+        embedding: cands.embedding.len(),
+    };
+    if !shape.gradients.is_multiple_of(2) {
         return Err(PlanError::OddGradients(shape.gradients));
     }
     check_object(cands, shape, "candidate grasp", "candidate object", 0)?;
@@ -376,7 +424,10 @@ pub(crate) fn check_object(
         });
     }
     if !obj.embedding.iter().all(|x| x.is_finite()) {
-        return Err(PlanError::NonFinite { what: object_what, index: base });
+        return Err(PlanError::NonFinite {
+            what: object_what,
+            index: base,
+        });
     }
     for (i, g) in obj.grasps.iter().enumerate() {
         if g.gradients.len() != shape.gradients {
@@ -388,7 +439,10 @@ pub(crate) fn check_object(
             });
         }
         if !(g.params.iter().all(|x| x.is_finite()) && g.gradients.iter().all(|x| x.is_finite())) {
-            return Err(PlanError::NonFinite { what: grasp_what, index: base + i });
+            return Err(PlanError::NonFinite {
+                what: grasp_what,
+                index: base + i,
+            });
         }
     }
     Ok(())
@@ -410,7 +464,10 @@ pub(crate) fn check_priors(priors: &[PriorObject], shape: Shape) -> Result<usize
         }
         for (i, &p) in prior.pf.iter().enumerate() {
             if !(0.0..=1.0).contains(&p) {
-                return Err(PlanError::BadProbability { index: total + i, value: p });
+                return Err(PlanError::BadProbability {
+                    index: total + i,
+                    value: p,
+                });
             }
         }
         total += n;
@@ -419,7 +476,10 @@ pub(crate) fn check_priors(priors: &[PriorObject], shape: Shape) -> Result<usize
 }
 
 /// The `K x K` kernel among the candidates of one object (no shape term: same object).
-pub fn candidate_kernel(cands: &ObjectFeatures, bw: &Bandwidths) -> Result<KernelMatrix, PlanError> {
+pub fn candidate_kernel(
+    cands: &ObjectFeatures,
+    bw: &Bandwidths,
+) -> Result<KernelMatrix, PlanError> {
     bw.validate()?;
     check_candidates(cands)?;
     let [wg, wd, _] = bw.weights();
@@ -448,8 +508,10 @@ pub fn prior_kernel(
     let shape = check_candidates(cands)?;
     let p_total = check_priors(priors, shape)?;
     let [wg, wd, ws] = bw.weights();
-    let shape_terms: Vec<f64> =
-        priors.iter().map(|o| shape_term(ws, &cands.embedding, &o.features.embedding)).collect();
+    let shape_terms: Vec<f64> = priors
+        .iter()
+        .map(|o| shape_term(ws, &cands.embedding, &o.features.embedding))
+        .collect();
     let k = cands.grasps.len();
     let mut values = Vec::with_capacity(k * p_total);
     for g in &cands.grasps {
@@ -476,7 +538,10 @@ pub fn prior_counts(prior: &KernelMatrix, pf: &[f64]) -> Result<(Vec<f64>, Vec<f
         });
     }
     if let Some(i) = pf.iter().position(|p| !(0.0..=1.0).contains(p)) {
-        return Err(PlanError::BadProbability { index: i, value: pf[i] });
+        return Err(PlanError::BadProbability {
+            index: i,
+            value: pf[i],
+        });
     }
     let mut alpha = Vec::with_capacity(prior.rows());
     let mut beta = Vec::with_capacity(prior.rows());
@@ -520,12 +585,20 @@ mod tests {
         let mut u = || rng.random::<f64>() * 2.0 - 1.0;
         let center = [0.05 * u(), 0.05 * u(), 0.05 * u()];
         let axis = [u(), u(), u() + 0.1];
-        let contacts = [[0.04 * u(), 0.04 * u(), 0.04 * u()], [0.04 * u(), 0.04 * u(), 0.04 * u()]];
+        let contacts = [
+            [0.04 * u(), 0.04 * u(), 0.04 * u()],
+            [0.04 * u(), 0.04 * u(), 0.04 * u()],
+        ];
         let gradients = (0..grad_len).map(|_| u() as f32).collect();
         GraspFeatures::from_geometry(center, axis, contacts, [0.0, 0.0, 0.01], gradients)
     }
 
-    fn random_object(rng: &mut ChaCha8Rng, grasps: usize, grad_len: usize, emb: usize) -> ObjectFeatures {
+    fn random_object(
+        rng: &mut ChaCha8Rng,
+        grasps: usize,
+        grad_len: usize,
+        emb: usize,
+    ) -> ObjectFeatures {
         ObjectFeatures {
             embedding: (0..emb).map(|_| rng.random::<f32>()).collect(),
             grasps: (0..grasps).map(|_| random_grasp(rng, grad_len)).collect(),
@@ -533,8 +606,19 @@ mod tests {
     }
 
     /// The kernel written out term by term in f64 over both orders, for comparison.
-    fn kernel_reference(a: &GraspFeatures, ea: &[f32], b: &GraspFeatures, eb: &[f32], bw: &Bandwidths) -> f64 {
-        let d2 = |x: &[f32], y: &[f32]| x.iter().zip(y).map(|(p, q)| (*p as f64 - *q as f64).powi(2)).sum::<f64>();
+    fn kernel_reference(
+        a: &GraspFeatures,
+        ea: &[f32],
+        b: &GraspFeatures,
+        eb: &[f32],
+        bw: &Bandwidths,
+    ) -> f64 {
+        let d2 = |x: &[f32], y: &[f32]| {
+            x.iter()
+                .zip(y)
+                .map(|(p, q)| (*p as f64 - *q as f64).powi(2))
+                .sum::<f64>()
+        };
         let e = |b: &GraspFeatures| {
             d2(&a.params, &b.params) / (2.0 * bw.grasp * bw.grasp)
                 + d2(&a.gradients, &b.gradients) / (2.0 * bw.gradient * bw.gradient)
@@ -568,11 +652,18 @@ mod tests {
     #[test]
     fn axis_reversal_symmetry_is_exact() {
         let mut rng = ChaCha8Rng::seed_from_u64(1);
-        let bw = Bandwidths { grasp: 0.08, gradient: 3.0, shape: 0.7 };
+        let bw = Bandwidths {
+            grasp: 0.08,
+            gradient: 3.0,
+            shape: 0.7,
+        };
         for _ in 0..200 {
             let a = random_grasp(&mut rng, 676);
             let b = random_grasp(&mut rng, 676);
-            let (ea, eb): (Vec<f32>, Vec<f32>) = ((0..100).map(|_| rng.random()).collect(), (0..100).map(|_| rng.random()).collect());
+            let (ea, eb): (Vec<f32>, Vec<f32>) = (
+                (0..100).map(|_| rng.random()).collect(),
+                (0..100).map(|_| rng.random()).collect(),
+            );
             let k = kernel(&a, &ea, &b, &eb, &bw);
             assert!((0.0..=1.0).contains(&k));
             assert_eq!(k, kernel(&a, &ea, &b.reversed(), &eb, &bw));
@@ -600,12 +691,18 @@ mod tests {
     #[test]
     fn matrices_match_the_scalar_kernel() {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let bw = Bandwidths { grasp: 0.1, gradient: 4.0, shape: 0.5 };
+        let bw = Bandwidths {
+            grasp: 0.1,
+            gradient: 4.0,
+            shape: 0.5,
+        };
         let cands = random_object(&mut rng, 12, 50, 7);
         let priors: Vec<PriorObject> = (0..3)
             .map(|i| {
                 let features = random_object(&mut rng, 5 + i, 50, 7);
-                let pf = (0..features.grasps.len()).map(|_| rng.random::<f64>()).collect();
+                let pf = (0..features.grasps.len())
+                    .map(|_| rng.random::<f64>())
+                    .collect();
                 PriorObject { features, pf }
             })
             .collect();
@@ -614,7 +711,13 @@ mod tests {
             assert_eq!(kk.get(i, i), Some(1.0));
             for j in 0..12 {
                 assert_eq!(kk.get(i, j), kk.get(j, i));
-                let want = kernel(&cands.grasps[i], &cands.embedding, &cands.grasps[j], &cands.embedding, &bw);
+                let want = kernel(
+                    &cands.grasps[i],
+                    &cands.embedding,
+                    &cands.grasps[j],
+                    &cands.embedding,
+                    &bw,
+                );
                 assert_eq!(kk.get(i, j).unwrap(), want as f32);
             }
         }
@@ -624,7 +727,13 @@ mod tests {
         for o in &priors {
             for h in &o.features.grasps {
                 for i in 0..12 {
-                    let want = kernel(&cands.grasps[i], &cands.embedding, h, &o.features.embedding, &bw);
+                    let want = kernel(
+                        &cands.grasps[i],
+                        &cands.embedding,
+                        h,
+                        &o.features.embedding,
+                        &bw,
+                    );
                     let got = kp.get(i, col).unwrap() as f64;
                     assert!((got - want).abs() <= 1e-7 * want + 1e-30, "{got} vs {want}");
                 }
@@ -635,7 +744,9 @@ mod tests {
         let pf: Vec<f64> = priors.iter().flat_map(|o| o.pf.clone()).collect();
         let (a, b) = prior_counts(&kp, &pf).unwrap();
         for l in 0..12 {
-            let sa: f64 = (0..pf.len()).map(|p| kp.get(l, p).unwrap() as f64 * pf[p]).sum();
+            let sa: f64 = (0..pf.len())
+                .map(|p| kp.get(l, p).unwrap() as f64 * pf[p])
+                .sum();
             let sk: f64 = (0..pf.len()).map(|p| kp.get(l, p).unwrap() as f64).sum();
             assert!((a[l] - 1.0 - sa).abs() < 1e-12);
             assert!((a[l] + b[l] - 2.0 - sk).abs() < 1e-12);
@@ -651,7 +762,11 @@ mod tests {
         let a = random_grasp(&mut rng, 8);
         let mut b = random_grasp(&mut rng, 8);
         b.params = a.params;
-        let bw = Bandwidths { grasp: 0.1, gradient: f64::INFINITY, shape: f64::INFINITY };
+        let bw = Bandwidths {
+            grasp: 0.1,
+            gradient: f64::INFINITY,
+            shape: f64::INFINITY,
+        };
         assert_eq!(kernel(&a, &[0.0], &b, &[1e30], &bw), 1.0);
         let mut far = b.clone();
         far.gradients = vec![f32::MAX; 8];
@@ -662,7 +777,10 @@ mod tests {
     fn bad_inputs_are_clean_errors() {
         let mut rng = ChaCha8Rng::seed_from_u64(5);
         let bw = Bandwidths::default();
-        assert_eq!(candidate_kernel(&ObjectFeatures::default(), &bw), Err(PlanError::NoCandidates));
+        assert_eq!(
+            candidate_kernel(&ObjectFeatures::default(), &bw),
+            Err(PlanError::NoCandidates)
+        );
         assert_eq!(
             ArmModel::from_features(&ObjectFeatures::default(), &[], &bw),
             Err(PlanError::NoCandidates)
@@ -671,36 +789,75 @@ mod tests {
         cands.grasps[2].gradients[1] = f32::NAN;
         assert_eq!(
             candidate_kernel(&cands, &bw),
-            Err(PlanError::NonFinite { what: "candidate grasp", index: 2 })
+            Err(PlanError::NonFinite {
+                what: "candidate grasp",
+                index: 2
+            })
         );
         cands.grasps[2].gradients[1] = 0.0;
         cands.grasps[3].params[0] = f32::INFINITY;
-        assert!(matches!(candidate_kernel(&cands, &bw), Err(PlanError::NonFinite { index: 3, .. })));
+        assert!(matches!(
+            candidate_kernel(&cands, &bw),
+            Err(PlanError::NonFinite { index: 3, .. })
+        ));
         cands.grasps[3].params[0] = 0.0;
         let odd = random_object(&mut rng, 2, 5, 3);
         assert_eq!(candidate_kernel(&odd, &bw), Err(PlanError::OddGradients(5)));
-        let bad_bw = Bandwidths { gradient: 0.0, ..bw };
-        assert!(matches!(candidate_kernel(&cands, &bad_bw), Err(PlanError::BadBandwidth { name: "C_d", .. })));
-        let nan_bw = Bandwidths { shape: f64::NAN, ..bw };
-        assert!(matches!(candidate_kernel(&cands, &nan_bw), Err(PlanError::BadBandwidth { name: "C_s", .. })));
+        let bad_bw = Bandwidths {
+            gradient: 0.0,
+            ..bw
+        };
+        assert!(matches!(
+            candidate_kernel(&cands, &bad_bw),
+            Err(PlanError::BadBandwidth { name: "C_d", .. })
+        ));
+        let nan_bw = Bandwidths {
+            shape: f64::NAN,
+            ..bw
+        };
+        assert!(matches!(
+            candidate_kernel(&cands, &nan_bw),
+            Err(PlanError::BadBandwidth { name: "C_s", .. })
+        ));
         let other = random_object(&mut rng, 3, 8, 3);
-        let prior = PriorObject { pf: vec![0.5; 3], features: other };
+        let prior = PriorObject {
+            pf: vec![0.5; 3],
+            features: other,
+        };
         assert!(matches!(
             prior_kernel(&cands, &[prior], &bw),
-            Err(PlanError::LengthMismatch { what: "prior grasp", index: 0, expected: 6, found: 8 })
+            Err(PlanError::LengthMismatch {
+                what: "prior grasp",
+                index: 0,
+                expected: 6,
+                found: 8
+            })
         ));
         let ok = random_object(&mut rng, 3, 6, 3);
-        let prior = PriorObject { pf: vec![0.5, 1.5, 0.5], features: ok.clone() };
+        let prior = PriorObject {
+            pf: vec![0.5, 1.5, 0.5],
+            features: ok.clone(),
+        };
         assert_eq!(
             prior_kernel(&cands, &[prior], &bw),
-            Err(PlanError::BadProbability { index: 1, value: 1.5 })
+            Err(PlanError::BadProbability {
+                index: 1,
+                value: 1.5
+            })
         );
         assert_eq!(
             PriorObject::from_counts(ok.clone(), &[(1, 2), (3, 2), (0, 1)]),
-            Err(PlanError::BadCounts { index: 1, z: 3, n: 2 })
+            Err(PlanError::BadCounts {
+                index: 1,
+                z: 3,
+                n: 2
+            })
         );
         let p = PriorObject::from_counts(ok, &[(1, 2), (0, 5), (4, 4)]).unwrap();
         assert_eq!(p.pf, [0.5, 0.0, 1.0]);
-        assert!(matches!(KernelMatrix::new(2, 3, vec![0.0; 5]), Err(PlanError::LengthMismatch { .. })));
+        assert!(matches!(
+            KernelMatrix::new(2, 3, vec![0.0; 5]),
+            Err(PlanError::LengthMismatch { .. })
+        ));
     }
 }

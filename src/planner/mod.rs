@@ -69,13 +69,20 @@ pub enum PlanError {
         "{what} {index} has {found} values where {expected} were expected; every grasp and \
          object of a plan must use the same feature sizes"
     )]
-    LengthMismatch { what: &'static str, index: usize, expected: usize, found: usize },
+    LengthMismatch {
+        what: &'static str,
+        index: usize,
+        expected: usize,
+        found: usize,
+    },
     #[error(
         "depthmap gradient vectors have odd length {0}; they must hold the two contacts' \
          halves (features::feature_vector)"
     )]
     OddGradients(usize),
-    #[error("bandwidth {name} is {value}; use a positive length (infinity ignores that feature map)")]
+    #[error(
+        "bandwidth {name} is {value}; use a positive length (infinity ignores that feature map)"
+    )]
     BadBandwidth { name: &'static str, value: f64 },
     #[error("P_F of prior grasp {index} is {value}; use a probability in [0, 1]")]
     BadProbability { index: usize, value: f64 },
@@ -86,11 +93,15 @@ pub enum PlanError {
          diagonal, in a K x K matrix"
     )]
     BadKernel { row: usize, col: usize, value: f64 },
-    #[error("prior Beta({alpha}, {beta}) of arm {arm} is invalid; both parameters must be finite and at least 1")]
+    #[error(
+        "prior Beta({alpha}, {beta}) of arm {arm} is invalid; both parameters must be finite and at least 1"
+    )]
     BadPrior { arm: usize, alpha: f64, beta: f64 },
     #[error("arm {arm} is out of range for a plan over {arms} arms")]
     ArmOutOfRange { arm: usize, arms: usize },
-    #[error("no validation grasps to fit bandwidths on; give objects with grasps and prior objects")]
+    #[error(
+        "no validation grasps to fit bandwidths on; give objects with grasps and prior objects"
+    )]
     NoValidationData,
 }
 
@@ -162,7 +173,10 @@ mod tests {
             assert_eq!(p.to_string(), p.name());
         }
         assert_eq!(" DexNet ".parse::<Policy>(), Ok(Policy::Dexnet));
-        assert_eq!("ucb".parse::<Policy>(), Err(PlanError::UnknownPolicy("ucb".into())));
+        assert_eq!(
+            "ucb".parse::<Policy>(),
+            Err(PlanError::UnknownPolicy("ucb".into()))
+        );
         let msg = "ucb".parse::<Policy>().unwrap_err().to_string();
         assert!(msg.contains("uniform, thompson or dexnet"), "{msg}");
     }
