@@ -115,6 +115,10 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         pool = pool.num_threads(j.max(1));
     }
     let pool = pool.build().context("starting the worker threads")?;
+    let planned = experiment::dataset_split(&store, &opts)?;
+    if let Some(k) = args.show.iter().find(|k| !planned.test.contains(k)) {
+        bail!("--show {k}: not one of the test objects ({})", planned.test.join(", "));
+    }
     let bar = super::progress::Bar::new(args.json);
     let res = pool.install(|| experiment::run(&store, &opts, &bar))?;
     if res.objects.is_empty() {
@@ -174,7 +178,8 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     write(&args.out.join("objects.csv"), ocsv.as_bytes())?;
     for key in &args.show {
         let Some(o) = res.objects.iter().find(|o| &o.key == key) else {
-            bail!("--show {key}: not one of the test objects ({})", res.objects.iter().map(|o| o.key.as_str()).collect::<Vec<_>>().join(", "));
+            eprintln!("dexnet: --show {key}: the object was skipped, so it has no curves");
+            continue;
         };
         let f = figure(&format!("{} ({})", o.key, o.category.as_deref().unwrap_or("-")), &res, &o.curves, None);
         let stem = args.out.join(format!("object-{}", file_safe(key)));

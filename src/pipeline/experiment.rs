@@ -175,15 +175,17 @@ fn query_error(e: super::index::QueryError) -> PlanSetupError {
     }
 }
 
+/// The split [`run`] will use: of the indexed objects with labelled grasps.
+pub fn dataset_split(store: &Store, opts: &ExperimentOptions) -> Result<Split, PlanSetupError> {
+    let r = store.read()?;
+    let sim = Similarity::load(&r, &store.path().display().to_string()).map_err(query_error)?;
+    Ok(split(&eligible(&r, &sim)?, opts.test, opts.validation))
+}
+
 /// Runs the study. `store` must be writable when the bandwidths are to be fitted.
 pub fn run(store: &Store, opts: &ExperimentOptions, progress: &dyn Progress) -> Result<ExperimentResult, PlanSetupError> {
     let start = std::time::Instant::now();
-    let keys = {
-        let r = store.read()?;
-        let sim = Similarity::load(&r, &store.path().display().to_string()).map_err(query_error)?;
-        eligible(&r, &sim)?
-    };
-    let split = split(&keys, opts.test, opts.validation);
+    let split = dataset_split(store, opts)?;
     let (bandwidths, fitted) = match opts.bandwidths {
         Some(b) => (b, None),
         None => {
