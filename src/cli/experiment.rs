@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, bail};
 use serde_json::json;
 
-use crate::pipeline::experiment::{self, ExperimentOptions, ExperimentResult, iterations_to_reach};
+use crate::pipeline::experiment::{self, ExperimentOptions, ExperimentResult, Variant, iterations_to_reach};
 use crate::planner::Policy;
 use crate::planner::kernel::Bandwidths;
 use crate::store::{Access, Store};
@@ -46,6 +46,10 @@ pub struct Args {
     /// Test objects to plot on their own.
     #[arg(long, value_name = "KEY")]
     show: Vec<String>,
+    /// Also run the ablation `dexnet-priors-only`: Dex-Net's priors, but no sharing of evidence
+    /// between candidates.
+    #[arg(long)]
+    ablation: bool,
     /// Worker threads (default: one per core).
     #[arg(long, short = 'j')]
     jobs: Option<usize>,
@@ -54,11 +58,12 @@ pub struct Args {
     json: bool,
 }
 
-fn color(p: Policy) -> Rgb {
+fn color(p: Variant) -> Rgb {
     match p {
-        Policy::Uniform => Rgb::BLUE,
-        Policy::Thompson => Rgb::ORANGE,
-        Policy::Dexnet => Rgb::GREEN,
+        Variant::Plain(Policy::Uniform) => Rgb::BLUE,
+        Variant::Plain(Policy::Thompson) => Rgb::ORANGE,
+        Variant::Plain(Policy::Dexnet) => Rgb::GREEN,
+        Variant::PriorsOnly => Rgb::PURPLE,
     }
 }
 
@@ -105,7 +110,11 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         neighbors: args.neighbors,
         seed: args.seed,
         bandwidths,
-        policies: Policy::ALL.to_vec(),
+        policies: Policy::ALL
+            .into_iter()
+            .map(Variant::Plain)
+            .chain(args.ablation.then_some(Variant::PriorsOnly))
+            .collect(),
     };
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
     // Fitting stores the bandwidths, so the database is opened for writing.
@@ -125,7 +134,7 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         bail!("no test object could be run ({} skipped); build more objects first", res.skipped.len());
     }
     let t_max = res.iterations;
-    let ti = res.policies.iter().position(|&p| p == Policy::Thompson);
+    let ti = res.policies.iter().position(|&p| p == Variant::Plain(Policy::Thompson));
     let ts_best = ti.map(|i| res.mean[i].iter().copied().fold(0.0, f64::max));
 
     // convergence.csv
@@ -242,12 +251,12 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         b.shape,
         if res.fitted.is_some() { " (fitted, stored)" } else { "" }
     );
-    let _ = writeln!(t, "policy     P_F@1   P_F@100  P_F@{t_max:<5} iterations to Thompson's best ({:.3})", ts_best.unwrap_or(f64::NAN));
+    let _ = writeln!(t, "policy              P_F@1   P_F@100  P_F@{t_max:<5} iterations to Thompson's best ({:.3})", ts_best.unwrap_or(f64::NAN));
     for (i, p) in res.policies.iter().enumerate() {
         let reach = ts_best.and_then(|b| iterations_to_reach(&res.mean[i], b));
         let _ = writeln!(
             t,
-            "{:<9} {:>6.3}  {:>7.3}  {:>8.3}  {}",
+            "{:<18} {:>6.3}  {:>7.3}  {:>8.3}  {}",
             p.name(),
             at(&res.mean[i], 1),
             at(&res.mean[i], 100),

@@ -20,6 +20,24 @@ use crate::planner::fit::{FitOptions, ValidationObject, fit_bandwidths};
 use crate::planner::kernel::Bandwidths;
 use crate::store::{ReadTx, Store};
 
+/// One curve of the study: a policy, or the ablation that keeps Dex-Net's priors from similar
+/// objects but updates each arm on its own (identity kernel among the candidates), which tells
+/// the priors' effect apart from the sharing of evidence between candidates.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Variant {
+    Plain(Policy),
+    PriorsOnly,
+}
+
+impl Variant {
+    pub fn name(self) -> &'static str {
+        match self {
+            Variant::Plain(p) => p.name(),
+            Variant::PriorsOnly => "dexnet-priors-only",
+        }
+    }
+}
+
 /// The experiment's settings; the defaults are the paper's.
 #[derive(Clone, Debug)]
 pub struct ExperimentOptions {
@@ -34,7 +52,7 @@ pub struct ExperimentOptions {
     pub seed: u64,
     /// Bandwidths to use instead of fitting them.
     pub bandwidths: Option<Bandwidths>,
-    pub policies: Vec<Policy>,
+    pub policies: Vec<Variant>,
 }
 
 impl Default for ExperimentOptions {
@@ -47,7 +65,7 @@ impl Default for ExperimentOptions {
             neighbors: 10,
             seed: 0,
             bandwidths: None,
-            policies: Policy::ALL.to_vec(),
+            policies: Policy::ALL.into_iter().map(Variant::Plain).collect(),
         }
     }
 }
@@ -109,7 +127,7 @@ pub struct ExperimentResult {
     pub bandwidths: Bandwidths,
     /// Whether the bandwidths were fitted in this run (else given or stored).
     pub fitted: Option<crate::planner::fit::Fit>,
-    pub policies: Vec<Policy>,
+    pub policies: Vec<Variant>,
     pub iterations: usize,
     pub trials: usize,
     /// Per policy: mean normalised P_F after each iteration, over every test object and trial.
@@ -228,6 +246,13 @@ pub fn run(store: &Store, opts: &ExperimentOptions, progress: &dyn Progress) -> 
         let prior_objects: Vec<_> = priors.into_iter().map(|p| p.2).collect();
         let correlated = Arc::new(ArmModel::from_features(&obj.features, &prior_objects, &bandwidths)?);
         let independent = Arc::new(ArmModel::independent(obj.grasps.len())?);
+        let priors_only = if opts.policies.contains(&Variant::PriorsOnly) {
+            let k = obj.grasps.len();
+            let (a, b): (Vec<f64>, Vec<f64>) = (0..k).map(|l| correlated.prior(l).unwrap_or((1.0, 1.0))).unzip();
+            Arc::new(ArmModel::new(crate::planner::kernel::KernelMatrix::identity(k), a, b)?)
+        } else {
+            independent.clone()
+        };
         let torque = obj.quality.as_ref().map_or(1.0, |q| q.torque_scale);
         let params = plan::robust_params(obj.quality.as_ref(), torque, crate::grasp::Gripper::default());
         // Every (trial, policy) run in parallel; each returns its normalised curve.
@@ -235,9 +260,13 @@ pub fn run(store: &Store, opts: &ExperimentOptions, progress: &dyn Progress) -> 
         let curves: Vec<Vec<f64>> = tasks
             .par_iter()
             .map(|&(trial, pi)| {
-                let policy = opts.policies[pi];
-                let model = if policy == Policy::Dexnet { correlated.clone() } else { independent.clone() };
-                let (choices, samples) = run_rngs(opts.seed, &obj.content_hash, &format!("experiment/{}/{trial}", policy.name()));
+                let variant = opts.policies[pi];
+                let (policy, model) = match variant {
+                    Variant::Plain(Policy::Dexnet) => (Policy::Dexnet, correlated.clone()),
+                    Variant::Plain(p) => (p, independent.clone()),
+                    Variant::PriorsOnly => (Policy::Dexnet, priors_only.clone()),
+                };
+                let (choices, samples) = run_rngs(opts.seed, &obj.content_hash, &format!("experiment/{}/{trial}", variant.name()));
                 let mut reward = plan::ClosureReward::new(&view, &obj.grasps, params, samples);
                 let mut curve = Vec::with_capacity(t_max);
                 plan::run_plan(policy, model, choices, &mut reward, t_max, |_, p| {
