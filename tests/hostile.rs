@@ -28,12 +28,25 @@ fn assert_clean_failure_or_success(db: &Path, args: &[&str], what: &str) {
     }
 }
 
-const COMMANDS: &[&[&str]] = &[&["ls"], &["show", "formats/cube"], &["check"], &["ls", "--json"]];
+const COMMANDS: &[&[&str]] = &[
+    &["ls"],
+    &["show", "formats/cube"],
+    &["check"],
+    &["ls", "--json"],
+    &["similar", "formats/cube", "--json"],
+    &["plan", "formats/cube", "--iterations", "20", "--json"],
+];
 
 #[test]
 fn damaged_database_files_never_crash_a_command() {
-    let good = std::fs::read(fixtures().join("db/v1.redb")).unwrap();
+    // The committed v1 file, built further so that every table (features, embeddings, the
+    // similarity index) holds records the flips can land in.
     let dir = tempfile::tempdir().unwrap();
+    let full = dir.path().join("full.redb");
+    std::fs::copy(fixtures().join("db/v1.redb"), &full).unwrap();
+    let o = run_dexnet(&full, &["build", "--sdf-dim", "24", "--grasps", "5", "--samples", "10"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let good = std::fs::read(&full).unwrap();
     let db = dir.path().join("hostile.redb");
     let mut state = 0x243F6A8885A308D3u64;
     let mut next = move || {
