@@ -108,11 +108,10 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
                 db.with_file_name(format!("{stem}.shard-{}-of-{}.redb", sh.index, sh.count))
             });
             let dest = if out.exists() { Store::open(&out, Access::Write)? } else { Store::create(&out)? };
-            if let Some(have) = dest.read()?.meta_str(shard::SHARD_KEY)? {
-                if have != sh.to_string() {
+            if let Some(have) = dest.read()?.meta_str(shard::SHARD_KEY)?
+                && have != sh.to_string() {
                     anyhow::bail!("{} is the shard file of share {have}, not {sh}", out.display());
                 }
-            }
             let source = Store::open(db, Access::Read)?;
             shard::fill_shard(&source, &dest, sh, &super::progress::Bar::new(args.json))?;
             (dest, Some(out))

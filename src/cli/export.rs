@@ -59,11 +59,10 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     if args.out.exists() && !args.force {
         bail!("{} already exists; pass --force to replace it", args.out.display());
     }
-    if let Some(x) = args.min_pf {
-        if !(0.0..=1.0).contains(&x) {
+    if let Some(x) = args.min_pf
+        && !(0.0..=1.0).contains(&x) {
             bail!("--min-pf must be between 0 and 1, not {x}");
         }
-    }
     let store = Store::open(db, Access::Read)?;
     let sel = Selection { release: args.release.clone(), pattern: args.objects.clone(), min_pf: args.min_pf, with_sdf: args.sdf };
     let objects = {

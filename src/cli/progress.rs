@@ -35,18 +35,16 @@ impl Progress for Bar {
     }
 
     fn advance(&self, n: u64) {
-        if let Ok(b) = self.bar.lock() {
-            if let Some(b) = b.as_ref() {
+        if let Ok(b) = self.bar.lock()
+            && let Some(b) = b.as_ref() {
                 b.inc(n);
             }
-        }
     }
 
     fn finish(&self) {
-        if let Ok(mut b) = self.bar.lock() {
-            if let Some(b) = b.take() {
+        if let Ok(mut b) = self.bar.lock()
+            && let Some(b) = b.take() {
                 b.finish_and_clear();
             }
-        }
     }
 }

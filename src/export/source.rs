@@ -69,11 +69,10 @@ pub fn load(r: &ReadTx, sel: &Selection) -> Result<Vec<ExportObject>, SourceErro
         None => {
             let mut v = Vec::new();
             for o in r.objects()? {
-                if sel.pattern.as_deref().is_none_or(|p| glob_match(p, &o.key)) {
-                    if let Some(b) = r.object_bytes(&o.key)? {
+                if sel.pattern.as_deref().is_none_or(|p| glob_match(p, &o.key))
+                    && let Some(b) = r.object_bytes(&o.key)? {
                         v.push(b);
                     }
-                }
             }
             v
         }
@@ -95,11 +94,10 @@ fn convert(b: ObjectBytes, sel: &Selection) -> Result<ExportObject, SourceError>
         let set: v1::GraspSetRecord = records::from_bytes(bytes).map_err(|e| corrupt("grasps", &key, e))?;
         for (i, g) in set.grasps.iter().enumerate() {
             let q = set.quality.as_ref().and_then(|q| q.labels.get(i));
-            if let Some(min) = sel.min_pf {
-                if q.is_none_or(|q| q.pf < min) {
+            if let Some(min) = sel.min_pf
+                && q.is_none_or(|q| q.pf < min) {
                     continue;
                 }
-            }
             grasps.push(ExportGrasp {
                 id: g.id,
                 center: g.center,

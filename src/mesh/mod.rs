@@ -93,7 +93,7 @@ impl TriMesh {
             }
         }
         edges.sort_unstable();
-        edges.len() % 2 == 0
+        edges.len().is_multiple_of(2)
             && edges.chunks_exact(2).all(|p| p[0] >> 1 == p[1] >> 1 && p[0] & 1 == 0 && p[1] & 1 == 1)
     }
 

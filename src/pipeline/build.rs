@@ -446,7 +446,8 @@ fn build_quality(store: &Store, opts: &BuildOptions, progress: &dyn Progress, re
             let r = store.read()?;
             let (Some(mesh), Some(mut set)) = (r.mesh(key)?, r.grasps(key)?) else { continue };
             let sdfs = r.sdfs()?;
-            let result = match sdfs.get(key)? {
+            
+            match sdfs.get(key)? {
                 Some(g) => match g.record().map_err(|e| e.to_string()).and_then(|rec| rec.view().map_err(|e| e.to_string())) {
                     Ok(view) => {
                         set.quality = Some(label_grasps(&view, &set, torque_scale(&mesh), opts));
@@ -455,8 +456,7 @@ fn build_quality(store: &Store, opts: &BuildOptions, progress: &dyn Progress, re
                     Err(e) => Err(e),
                 },
                 None => Err("no sdf".to_string()),
-            };
-            result
+            }
         };
         match labelled {
             Ok(set) => {

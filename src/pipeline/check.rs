@@ -187,11 +187,10 @@ fn check_similarity(r: &ReadTx, rep: &mut CheckReport) -> Result<(), StoreError>
         if e.pca_id.is_some() && e.embedding.len() != crate::embed::EMBED_DIM {
             rep.problems.push(format!("embedding {key} has {} values, not {}", e.embedding.len(), crate::embed::EMBED_DIM));
         }
-        if let Some(s) = &sim {
-            if e.pca_id.as_deref() == Some(s.pca_id.as_str()) && e.model_id == s.model_id {
+        if let Some(s) = &sim
+            && e.pca_id.as_deref() == Some(s.pca_id.as_str()) && e.model_id == s.model_id {
                 projected.insert(key);
             }
-        }
     }
     let Some(s) = sim else { return Ok(()) };
     let pca = match crate::embed::pca::Pca::from_bytes(&s.pca) {

@@ -144,11 +144,10 @@ pub struct ExperimentResult {
 fn eligible(r: &ReadTx, sim: &Similarity) -> Result<Vec<String>, PlanSetupError> {
     let mut keys = Vec::new();
     for k in &sim.record.keys {
-        if let Ok(Some(set)) = r.grasps(k) {
-            if set.quality.is_some() && !set.grasps.is_empty() {
+        if let Ok(Some(set)) = r.grasps(k)
+            && set.quality.is_some() && !set.grasps.is_empty() {
                 keys.push(k.clone());
             }
-        }
     }
     keys.sort();
     Ok(keys)

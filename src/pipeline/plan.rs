@@ -141,11 +141,10 @@ pub fn priors(
     let mut out = Vec::new();
     for n in neighbors {
         let emb = sim.embedding_of(&n.key).map(<[f32]>::to_vec).unwrap_or_default();
-        if let Ok(obj) = load_object(r, &n.key, emb) {
-            if let Some(p) = obj.as_prior() {
+        if let Ok(obj) = load_object(r, &n.key, emb)
+            && let Some(p) = obj.as_prior() {
                 out.push((n.key, n.distance, p));
             }
-        }
     }
     Ok(out)
 }

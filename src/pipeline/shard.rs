@@ -187,8 +187,8 @@ pub fn merge(target: &Store, shard: &Store, shard_path: &Path) -> Result<MergeRe
     let s = shard.read()?;
     let theirs = s.meta_str(BUILD_PARAMS_KEY)?.ok_or_else(|| MergeError::NotBuilt { path: path.clone() })?;
     let ours = target.read()?.meta_str(BUILD_PARAMS_KEY)?;
-    if let Some(ours) = &ours {
-        if *ours != theirs {
+    if let Some(ours) = &ours
+        && *ours != theirs {
             return Err(MergeError::Parameters {
                 path,
                 other: format!("the database {}", target.path().display()),
@@ -196,7 +196,6 @@ pub fn merge(target: &Store, shard: &Store, shard_path: &Path) -> Result<MergeRe
                 ours: ours.clone(),
             });
         }
-    }
     let model = |r: &crate::store::ReadTx| -> Result<String, StoreError> {
         Ok(r.meta_str(super::embed::MODEL_KEY)?.unwrap_or_else(super::embed::shipped_model_id))
     };

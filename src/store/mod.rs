@@ -980,11 +980,10 @@ impl WriteTx<'_> {
             meta::write_str(&mut m, meta::TOOL_VERSION_KEY, meta::TOOL_VERSION)?;
         }
         self.txn.commit()?;
-        if self.durable {
-            if let Ok(mut t) = self.store.last_durable.lock() {
+        if self.durable
+            && let Ok(mut t) = self.store.last_durable.lock() {
                 *t = std::time::Instant::now();
             }
-        }
         Ok(self.generation)
     }
 }
