@@ -46,8 +46,9 @@ pub struct Args {
     /// Test objects to plot on their own.
     #[arg(long, value_name = "KEY")]
     show: Vec<String>,
-    /// Also run the ablation `dexnet-priors-only`: Dex-Net's priors, but no sharing of evidence
-    /// between candidates.
+    /// Also run two variants: `dexnet-priors-only` (Dex-Net's priors, no sharing of evidence
+    /// between candidates) and `dexnet-within-kernel` (sharing through a second kernel fitted
+    /// for it on the validation objects).
     #[arg(long)]
     ablation: bool,
     /// Worker threads (default: one per core).
@@ -64,6 +65,7 @@ fn color(p: Variant) -> Rgb {
         Variant::Plain(Policy::Thompson) => Rgb::ORANGE,
         Variant::Plain(Policy::Dexnet) => Rgb::GREEN,
         Variant::PriorsOnly => Rgb::PURPLE,
+        Variant::WithinKernel => Rgb::RED,
     }
 }
 
@@ -114,6 +116,7 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
             .into_iter()
             .map(Variant::Plain)
             .chain(args.ablation.then_some(Variant::PriorsOnly))
+            .chain(args.ablation.then_some(Variant::WithinKernel))
             .collect(),
     };
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
@@ -227,6 +230,7 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         "split": {"prior": res.split.prior.len(), "validation": res.split.validation.len(), "test": res.split.test.len()},
         "bandwidths": {"grasp": b.grasp, "gradient": b.gradient, "shape": b.shape, "fitted": res.fitted.is_some(),
             "log_likelihood": res.fitted.as_ref().map(|f| f.log_likelihood)},
+        "within_bandwidths": res.within.as_ref().map(|w| json!({"grasp": w.bandwidths.grasp, "gradient": w.bandwidths.gradient, "log_likelihood": w.log_likelihood})),
         "thompson_best": ts_best,
         "policies": policies,
         "objects": per_object,

@@ -27,6 +27,10 @@ use crate::store::{ReadTx, Store};
 pub enum Variant {
     Plain(Policy),
     PriorsOnly,
+    /// Dex-Net with a second kernel for sharing evidence between one object's candidates,
+    /// fitted on the validation objects by predicting half of each object's stored labels from
+    /// the other half ([`fit_within`]); priors still use the cross-object kernel.
+    WithinKernel,
 }
 
 impl Variant {
@@ -34,6 +38,7 @@ impl Variant {
         match self {
             Variant::Plain(p) => p.name(),
             Variant::PriorsOnly => "dexnet-priors-only",
+            Variant::WithinKernel => "dexnet-within-kernel",
         }
     }
 }
@@ -127,6 +132,8 @@ pub struct ExperimentResult {
     pub bandwidths: Bandwidths,
     /// Whether the bandwidths were fitted in this run (else given or stored).
     pub fitted: Option<crate::planner::fit::Fit>,
+    /// The within-object bandwidths, when the `WithinKernel` variant ran.
+    pub within: Option<crate::planner::fit::Fit>,
     pub policies: Vec<Variant>,
     pub iterations: usize,
     pub trials: usize,
@@ -199,6 +206,40 @@ pub fn dataset_split(store: &Store, opts: &ExperimentOptions) -> Result<Split, P
     Ok(split(&eligible(&r, &sim)?, opts.test, opts.validation))
 }
 
+/// Bandwidths for sharing evidence between one object's candidates: on each validation object,
+/// the grasps with even ids are predicted from those with odd ids (their stored P_F as one
+/// pseudo-observation each, as priors are), by the same beta-binomial likelihood as the
+/// cross-object fit. The shape term compares an object with itself, so `C_s` stays unfitted.
+pub fn fit_within(store: &Store, split: &Split) -> Result<crate::planner::fit::Fit, PlanSetupError> {
+    use crate::planner::kernel::{ObjectFeatures, PriorObject};
+    let r = store.read()?;
+    let sim = Similarity::load(&r, &store.path().display().to_string()).map_err(query_error)?;
+    let mut objects = Vec::new();
+    for key in &split.validation {
+        let obj = load(&r, &sim, key)?;
+        let Some(counts) = obj.counts.clone() else { continue };
+        let mut target = (ObjectFeatures { embedding: obj.features.embedding.clone(), grasps: Vec::new() }, Vec::new());
+        let mut source = PriorObject { features: ObjectFeatures { embedding: obj.features.embedding.clone(), grasps: Vec::new() }, pf: Vec::new() };
+        for (i, g) in obj.features.grasps.iter().enumerate() {
+            let (z, n) = counts[i];
+            if !obj.valid[i] || n == 0 {
+                continue;
+            }
+            if obj.grasps[i].id % 2 == 0 {
+                target.0.grasps.push(g.clone());
+                target.1.push((z, n));
+            } else {
+                source.features.grasps.push(g.clone());
+                source.pf.push(z as f64 / n as f64);
+            }
+        }
+        if !target.1.is_empty() && !source.pf.is_empty() {
+            objects.push(ValidationObject { features: target.0, counts: target.1, priors: vec![source] });
+        }
+    }
+    Ok(fit_bandwidths(&objects, &FitOptions::default())?)
+}
+
 /// Runs the study. `store` must be writable when the bandwidths are to be fitted.
 pub fn run(store: &Store, opts: &ExperimentOptions, progress: &dyn Progress) -> Result<ExperimentResult, PlanSetupError> {
     let start = std::time::Instant::now();
@@ -211,6 +252,7 @@ pub fn run(store: &Store, opts: &ExperimentOptions, progress: &dyn Progress) -> 
         }
     };
     bandwidths.validate()?;
+    let within = if opts.policies.contains(&Variant::WithinKernel) { Some(fit_within(store, &split)?) } else { None };
     let r = store.read()?;
     let sim = Similarity::load(&r, &store.path().display().to_string()).map_err(query_error)?;
     let prior: std::collections::HashSet<&str> = split.prior.iter().map(String::as_str).collect();
@@ -252,6 +294,15 @@ pub fn run(store: &Store, opts: &ExperimentOptions, progress: &dyn Progress) -> 
         } else {
             independent.clone()
         };
+        let within_model = match &within {
+            Some(w) => {
+                let k = obj.grasps.len();
+                let (a, b): (Vec<f64>, Vec<f64>) = (0..k).map(|l| correlated.prior(l).unwrap_or((1.0, 1.0))).unzip();
+                let kk = crate::planner::kernel::candidate_kernel(&obj.features, &w.bandwidths)?;
+                Arc::new(ArmModel::new(kk, a, b)?)
+            }
+            None => independent.clone(),
+        };
         let torque = obj.quality.as_ref().map_or(1.0, |q| q.torque_scale);
         let params = plan::robust_params(obj.quality.as_ref(), torque, crate::grasp::Gripper::default());
         // Every (trial, policy) run in parallel; each returns its normalised curve.
@@ -264,6 +315,7 @@ pub fn run(store: &Store, opts: &ExperimentOptions, progress: &dyn Progress) -> 
                     Variant::Plain(Policy::Dexnet) => (Policy::Dexnet, correlated.clone()),
                     Variant::Plain(p) => (p, independent.clone()),
                     Variant::PriorsOnly => (Policy::Dexnet, priors_only.clone()),
+                    Variant::WithinKernel => (Policy::Dexnet, within_model.clone()),
                 };
                 let (choices, samples) = run_rngs(opts.seed, &obj.content_hash, &format!("experiment/{}/{trial}", variant.name()));
                 let mut reward = plan::ClosureReward::new(&view, &obj.grasps, params, samples);
@@ -317,6 +369,7 @@ pub fn run(store: &Store, opts: &ExperimentOptions, progress: &dyn Progress) -> 
         split,
         bandwidths,
         fitted,
+        within,
         policies: opts.policies.clone(),
         iterations: t_max,
         trials: opts.trials,
