@@ -118,10 +118,13 @@ fn prepare(c: &Candidate, existing: Option<&[u8; 32]>, replace: bool) -> Outcome
         Ok(can) => can,
         Err(e) => return fail(e.to_string()),
     };
+    let (source_vertices, source_faces) = (parsed.vertices.len() as u64, parsed.faces.len() as u64);
+    // The parsed mesh is as large as the canonical one; free it before the record is encoded.
+    drop(parsed);
     let b = can.bbox;
     let stats = MeshStats {
-        source_vertices: parsed.vertices.len() as u64,
-        source_faces: parsed.faces.len() as u64,
+        source_vertices,
+        source_faces,
         vertices: can.mesh.vertices.len() as u64,
         faces: can.mesh.faces.len() as u64,
         degenerate_faces: can.clean.degenerate_faces as u64,

@@ -187,7 +187,9 @@ pub(crate) fn bin_by_slab(tris: &[[[f64; 3]; 3]], dim: usize, grow: f64) -> Slab
 pub(crate) fn rasterize(tris: &[[[f64; 3]; 3]], dim: usize) -> Field {
     let n = dim * dim * dim;
     let plane = dim * dim;
-    let rts: Vec<RasterTri> = tris.par_iter().map(raster_tri).collect();
+    // Each slab derives the raster form of its triangles as it goes rather than all of them
+    // being kept (216 bytes per triangle, 2 GB for a 10-million-face mesh); a triangle is met
+    // by about seven slabs, and deriving it is cheap beside rasterizing it.
     let bins = bin_by_slab(tris, dim, BAND);
     let mut field = Field {
         d2: vec![f32::INFINITY; n],
@@ -208,7 +210,7 @@ pub(crate) fn rasterize(tris: &[[[f64; 3]; 3]], dim: usize) -> Field {
             let mut best = vec![f32::INFINITY; plane + PAD];
             let mut ids = vec![NONE; plane + PAD];
             let list = &bins.items[bins.offsets[i]..bins.offsets[i + 1]];
-            raster_list(&rts, list, i, dim, &mut best, &mut ids);
+            raster_list(tris, list, i, dim, &mut best, &mut ids);
             // Re-evaluate each winner in f64.
             let x = i as f64;
             for (c, &f) in ids[..plane].iter().enumerate() {
@@ -231,7 +233,7 @@ pub(crate) fn rasterize(tris: &[[[f64; 3]; 3]], dim: usize) -> Field {
 /// Offers every listed triangle to slab `i`, with 8-lane blocks where the CPU has AVX2 and
 /// 4-lane (SSE) blocks otherwise; both give identical bits.
 fn raster_list(
-    rts: &[RasterTri],
+    tris: &[[[f64; 3]; 3]],
     list: &[u32],
     i: usize,
     dim: usize,
@@ -242,19 +244,19 @@ fn raster_list(
     {
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2, checked just above.
-            unsafe { raster_list_avx2(rts, list, i, dim, d2, ids) };
+            unsafe { raster_list_avx2(tris, list, i, dim, d2, ids) };
             return;
         }
     }
     for &f in list {
-        raster_slab::<4>(&rts[f as usize], f, i, dim, d2, ids);
+        raster_slab::<4>(&raster_tri(&tris[f as usize]), f, i, dim, d2, ids);
     }
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn raster_list_avx2(
-    rts: &[RasterTri],
+    tris: &[[[f64; 3]; 3]],
     list: &[u32],
     i: usize,
     dim: usize,
@@ -262,7 +264,7 @@ fn raster_list_avx2(
     ids: &mut [u32],
 ) {
     for &f in list {
-        raster_slab::<8>(&rts[f as usize], f, i, dim, d2, ids);
+        raster_slab::<8>(&raster_tri(&tris[f as usize]), f, i, dim, d2, ids);
     }
 }
 

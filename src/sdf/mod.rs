@@ -211,8 +211,10 @@ pub fn compute(mesh: &TriMesh, params: &SdfParams) -> Result<SdfGrid, SdfError> 
     band::propagate(&mut field, dim);
     let bins = band::bin_by_slab(&tris, dim, 0.5);
     let cross = sign::crossings(&tris, dim, &bins);
-    let bvh = Bvh::new(&tris);
+    drop(bins);
+    // Before the tree, which takes the triangles over: the edge list is transient but large.
     let edges = boundary_edges(mesh, origin, h);
+    let bvh = Bvh::from_vec(tris);
     let values = sign::signed_values(&field, dim, h, &cross, &bvh, &edges);
     Ok(SdfGrid {
         dim: params.dim,
