@@ -146,6 +146,23 @@ pub struct SdfRecord {
 }
 
 impl ArchivedSdfRecord {
+    /// Validates stored grid bytes and returns the archived record in place: bytecheck, then
+    /// what bytecheck cannot see (`dim` at least 2 and `dim`^3 values, a positive finite voxel size, a finite
+    /// origin), so that [`ArchivedSdfRecord::view`] and every query on it are safe to call.
+    pub fn access(bytes: &[u8]) -> Result<&ArchivedSdfRecord, RecordError> {
+        let rec: &ArchivedSdfRecord = super::access(bytes)?;
+        let dim = rec.params.dim.to_native() as usize;
+        if dim < 2 || dim.checked_pow(3) != Some(rec.values.len()) {
+            return Err(RecordError::Inconsistent(format!("{} values for a {dim}^3 grid", rec.values.len())));
+        }
+        if !(rec.voxel_size.to_native() > 0.0 && rec.voxel_size.to_native().is_finite())
+            || rec.origin.iter().any(|c| !c.to_native().is_finite())
+        {
+            return Err(RecordError::Inconsistent("voxel size or origin is not a positive finite number".into()));
+        }
+        Ok(rec)
+    }
+
     /// A query view reading the archived values in place (no copy of the grid).
     pub fn view(&self) -> Result<crate::sdf::SdfView<'_, [rkyv::primitive::ArchivedF32]>, crate::sdf::SdfError> {
         crate::sdf::SdfView::new(

@@ -469,10 +469,16 @@ impl ReadTx {
         if self.sdfs()?.has(key)? {
             out.push("sdf");
         }
-        if let Some(g) = self.grasps(key)? {
-            out.push("grasps");
-            if g.quality.is_some() {
-                out.push("quality");
+        // Validated in place: listing stages needs only whether the labels are there, not a
+        // copy of every grasp (`ls` asks this for every object).
+        if let Some(t) = open_optional(&self.txn, tables::GRASPS)? {
+            if let Some(v) = t.get(key)? {
+                let set: &v1::ArchivedGraspSetRecord =
+                    records::access(v.value()).map_err(|e| StoreError::corrupt("grasps", key, e))?;
+                out.push("grasps");
+                if set.quality.is_some() {
+                    out.push("quality");
+                }
             }
         }
         if open_optional(&self.txn, tables::FEATURES)?.is_some_and(|t| t.get(key).ok().flatten().is_some()) {
@@ -743,16 +749,7 @@ pub struct SdfGuard<'t> {
 impl SdfGuard<'_> {
     /// The validated archived record, read in place without copying the grid.
     pub fn record(&self) -> Result<&v1::ArchivedSdfRecord, StoreError> {
-        let rec: &v1::ArchivedSdfRecord =
-            records::access(self.guard.value()).map_err(|e| StoreError::corrupt("sdf", &self.key, e))?;
-        let dim = rec.params.dim.to_native() as usize;
-        if dim.checked_pow(3) != Some(rec.values.len()) {
-            return Err(StoreError::corrupt("sdf", &self.key, format!("{} values for a {dim}^3 grid", rec.values.len())));
-        }
-        if !(rec.voxel_size.to_native() > 0.0) || rec.origin.iter().any(|c| !c.to_native().is_finite()) {
-            return Err(StoreError::corrupt("sdf", &self.key, "voxel size or origin is not a positive finite number"));
-        }
-        Ok(rec)
+        v1::ArchivedSdfRecord::access(self.guard.value()).map_err(|e| StoreError::corrupt("sdf", &self.key, e))
     }
 
     pub fn len_bytes(&self) -> usize {
