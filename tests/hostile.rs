@@ -82,3 +82,52 @@ fn damaged_database_files_never_crash_a_command() {
         assert_clean_failure_or_success(&db, &["check"], what);
     }
 }
+
+/// Inputs a fuzz target (fuzz/fuzz_targets) once failed on, kept under `fixtures/fuzz/TARGET/`
+/// and replayed here through the checks that target makes, so each crash stays fixed without
+/// cargo-fuzz. Add a file there for every new crash.
+#[test]
+fn fuzz_crashes_stay_fixed() {
+    use dexnet::mesh::import::{Format, parse};
+    use dexnet::mesh::preprocess::canonicalize;
+    use dexnet::sdf::{SdfParams, compute};
+
+    let finite = |v: &[f64]| v.iter().all(|c| c.is_finite());
+    let mut replayed = 0;
+    let dir = fixtures().join("fuzz");
+    for target in std::fs::read_dir(&dir).unwrap() {
+        let target = target.unwrap().path();
+        let name = target.file_name().unwrap().to_str().unwrap().to_string();
+        for input in std::fs::read_dir(&target).unwrap() {
+            let input = input.unwrap().path();
+            let data = std::fs::read(&input).unwrap();
+            let what = format!("{name}/{}", input.file_name().unwrap().to_string_lossy());
+            match name.as_str() {
+                "parse_obj" | "parse_off" | "parse_ply" | "parse_stl" => {
+                    let format = Format::from_path(Path::new(&format!("x.{}", &name[6..]))).unwrap();
+                    if let Ok(mesh) = parse(&data, format) {
+                        let n = mesh.vertices.len();
+                        assert!(mesh.faces.iter().flatten().all(|&i| (i as usize) < n), "{what}");
+                        assert!(mesh.vertices.iter().all(|v| finite(v.coords.as_slice())), "{what}");
+                    }
+                }
+                "preprocess" => {
+                    // As fuzz_targets/preprocess.rs: the first byte picks format and `scanned`.
+                    let (&sel, bytes) = data.split_first().unwrap();
+                    let format = [Format::Obj, Format::Off, Format::Ply, Format::Stl][usize::from(sel & 3)];
+                    let Ok(mesh) = parse(bytes, format) else { continue };
+                    let Ok(can) = canonicalize(&mesh, sel & 4 != 0) else { continue };
+                    assert!(can.mesh.vertices.iter().all(|p| finite(p.coords.as_slice())), "{what}");
+                    assert!(can.scale.is_finite() && can.scale > 0.0, "{what}");
+                    match compute(&can.mesh, &SdfParams { dim: 12, padding: 2 }) {
+                        Ok(grid) => assert!(grid.values.iter().all(|v| v.is_finite()), "{what}: non-finite sdf value"),
+                        Err(e) => assert!(!e.to_string().is_empty()),
+                    }
+                }
+                other => panic!("fixtures/fuzz/{other}: no replay for this target"),
+            }
+            replayed += 1;
+        }
+    }
+    assert!(replayed > 0);
+}

@@ -94,6 +94,10 @@ pub enum SdfError {
     DimTooLarge { dim: u32, max: u32 },
     #[error("mesh bounding box has zero extent; all vertices coincide")]
     DegenerateBounds,
+    #[error(
+        "mesh bounding box spans {0:e} m, beyond what a grid of f32 distances can hold; check the mesh's units or whether it is flat"
+    )]
+    ExtentOutOfRange(f64),
     #[error("vertex {index} has a non-finite coordinate; clean the mesh first")]
     NonFiniteVertex { index: usize },
     #[error("face {face} refers to vertex {vertex} but the mesh has {count} vertices")]
@@ -172,6 +176,11 @@ pub fn grid_frame(mesh: &TriMesh, params: &SdfParams) -> Result<([f64; 3], f64),
         return Err(SdfError::DegenerateBounds);
     }
     let h = max_ext / (params.dim - 1 - 2 * params.padding) as f64;
+    // Values are f32 metres: the farthest cell (under two grid diagonals) and the voxel size must
+    // both be normal f32 numbers, or the grid would hold infinities or lose every digit.
+    if !(h >= f32::MIN_POSITIVE as f64 && 4.0 * h * params.dim as f64 <= f32::MAX as f64) {
+        return Err(SdfError::ExtentOutOfRange(max_ext));
+    }
     let c = bb.center();
     let half = h * (params.dim - 1) as f64 / 2.0;
     Ok(([c.x - half, c.y - half, c.z - half], h))
@@ -523,6 +532,19 @@ mod tests {
         assert!(far < 0.5, "far error {far} voxels");
         assert_eq!(bad, 0.0, "sign disagreements beyond 1 voxel");
         (near, far, bad)
+    }
+
+    /// A mesh whose grid would need distances past f32's range (a found fuzz crash: a nearly
+    /// flat mesh rescaled to 1e65 m gave a grid of infinities) is refused, not gridded.
+    #[test]
+    fn extents_beyond_f32_are_refused() {
+        for s in [1e38, 1e-39, 1e300, f64::MAX] {
+            let m = icosphere(1, s, [0.0; 3]);
+            let err = compute(&m, &SdfParams { dim: 12, padding: 2 }).unwrap_err();
+            assert!(matches!(err, SdfError::ExtentOutOfRange(_)), "{s}: {err}");
+        }
+        let g = compute(&icosphere(1, 1e30, [0.0; 3]), &SdfParams { dim: 12, padding: 2 }).unwrap();
+        assert!(g.values.iter().all(|v| v.is_finite()));
     }
 
     #[test]
