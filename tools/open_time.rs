@@ -26,7 +26,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let mut sorted = ms.clone();
     sorted.sort_by(f64::total_cmp);
-    let list: Vec<String> = ms.iter().map(|m| format!("{m:.1}")).collect();
-    println!("open: median {:.1} ms over {runs} runs ({})", sorted[runs / 2], list.join(" "));
+    let list: Vec<String> = ms.iter().map(|m| format!("{m:.2}")).collect();
+    println!("open: median {:.2} ms over {runs} runs ({})", sorted[runs / 2], list.join(" "));
     Ok(())
 }

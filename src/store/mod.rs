@@ -120,10 +120,13 @@ fn builder() -> redb::Builder {
     b
 }
 
-/// Files up to this size have every page checksum verified on open (a few milliseconds), so a
-/// damaged small file is reported cleanly before any read; larger files are verified by
-/// `dexnet check`, and damage met while reading them is reported by the cli.
-pub const VERIFY_ON_OPEN_BYTES: u64 = 64 << 20;
+/// Files up to this size have every page checksum verified on open, so a damaged small file is
+/// reported cleanly before any read; larger files are verified by `dexnet check`, and damage met
+/// while reading them is a record that fails validation or a redb panic the cli reports as
+/// damage. The check reads the whole file (about 1 ms per MiB here: 23 ms for a 20 MiB file of
+/// 10,000 objects), so the bound keeps every open well under 100 ms; at the former 64 MiB it
+/// took about 75 ms.
+pub const VERIFY_ON_OPEN_BYTES: u64 = 16 << 20;
 
 fn checked_builder(path: &Path) -> redb::Builder {
     let mut b = builder();
