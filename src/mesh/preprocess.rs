@@ -15,6 +15,10 @@ pub enum PreprocessError {
     NoFaces,
     #[error("all {0} faces are degenerate (zero area or repeated vertices)")]
     AllDegenerate(usize),
+    /// Finite coordinates whose spread overflows on the way to the canonical frame (values near
+    /// 1e300, or a nearly flat mesh whose rescale is astronomically large).
+    #[error("the coordinates span too wide a range for the canonical frame ({0}); check the mesh's units")]
+    OutOfRange(&'static str),
 }
 
 /// What cleaning removed.
@@ -55,7 +59,9 @@ pub fn clean(mesh: &TriMesh) -> Result<(TriMesh, CleanStats), PreprocessError> {
             continue;
         }
         let [a, b, d] = c.map(|i| mesh.vertices[i as usize]);
-        if (b - a).cross(&(d - a)).norm() <= min_double_area {
+        // An area that overflowed to NaN counts as degenerate too.
+        let double_area = (b - a).cross(&(d - a)).norm();
+        if double_area.is_nan() || double_area <= min_double_area {
             degenerate += 1;
             continue;
         }
@@ -99,13 +105,17 @@ pub struct Canonical {
 /// others are scaled so the smallest bounding-box side is [`SYNTHETIC_FIT`] times the gripper
 /// width.
 pub fn canonicalize(mesh: &TriMesh, scanned: bool) -> Result<Canonical, PreprocessError> {
+    // Cleaning measures areas against the squared diagonal, which must not overflow.
+    if mesh.aabb().is_some_and(|b| !(b.extent().norm_squared()).is_finite()) {
+        return Err(PreprocessError::OutOfRange("their extent overflows"));
+    }
     let (mut mesh, clean_stats) = clean(mesh)?;
     // Cleaning keeps only faces of positive area, so the box spans at least a plane.
     let bbox = mesh.aabb().ok_or(PreprocessError::NoFaces)?;
 
     // Centre on the bounding box, then rotate into the PCA frame (x along the largest spread).
     let c0 = bbox.center().coords;
-    let rot = pca_rotation(&mesh.vertices, &c0);
+    let rot = pca_rotation(&mesh.vertices, &c0).ok_or(PreprocessError::OutOfRange("their covariance overflows"))?;
     let mut moved: Vec<Point3> = mesh.vertices.iter().map(|p| Point3::from(rot * (p.coords - c0))).collect();
     // Resolve the sign ambiguity of the eigenvectors: +z toward the half-space with more vertices,
     // then +x likewise. Each fix is a half-turn, so the frame stays right-handed.
@@ -160,6 +170,15 @@ pub fn canonicalize(mesh: &TriMesh, scanned: bool) -> Result<Canonical, Preproce
     }
     let bbox = mesh.aabb().ok_or(PreprocessError::NoFaces)?;
     let area = mesh.area();
+    // Everything the record stores must be finite, or reading the object back would fail.
+    let finite = |v: &[Real]| v.iter().all(|c| c.is_finite());
+    if !(scale.is_finite() && scale > 0.0)
+        || !finite(m.as_slice())
+        || !mesh.vertices.iter().all(|p| finite(p.coords.as_slice()))
+        || !(area.is_finite() && signed.is_finite())
+    {
+        return Err(PreprocessError::OutOfRange("the rescaled mesh is not finite"));
+    }
     Ok(Canonical {
         mesh,
         obj_from_file: m,
@@ -184,8 +203,8 @@ fn bbox_of(points: &[Point3]) -> Aabb {
 }
 
 /// Rows of the returned matrix are the principal axes, largest variance first, forming a
-/// right-handed frame.
-fn pca_rotation(points: &[Point3], centre: &Vector3) -> Matrix3 {
+/// right-handed frame; `None` when the covariance overflows.
+fn pca_rotation(points: &[Point3], centre: &Vector3) -> Option<Matrix3> {
     let n = points.len() as Real;
     let mean: Vector3 = points.iter().map(|p| p.coords - centre).sum::<Vector3>() / n;
     let mut cov = Matrix3::zeros();
@@ -194,6 +213,9 @@ fn pca_rotation(points: &[Point3], centre: &Vector3) -> Matrix3 {
         cov += d * d.transpose();
     }
     cov /= n;
+    if !cov.iter().all(|c| c.is_finite()) {
+        return None;
+    }
     let eig = nalgebra::SymmetricEigen::new(cov);
     let mut order = [0usize, 1, 2];
     order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
@@ -202,7 +224,8 @@ fn pca_rotation(points: &[Point3], centre: &Vector3) -> Matrix3 {
     // Re-orthogonalise against rounding before completing the frame.
     let y = (y0 - x * x.dot(&y0)).normalize();
     let z = x.cross(&y);
-    Matrix3::from_rows(&[x.transpose(), y.transpose(), z.transpose()])
+    let rot = Matrix3::from_rows(&[x.transpose(), y.transpose(), z.transpose()]);
+    rot.iter().all(|c| c.is_finite()).then_some(rot)
 }
 
 #[cfg(test)]
@@ -226,6 +249,24 @@ mod tests {
             [2, 6, 3], [3, 6, 7], [0, 4, 2], [2, 4, 6], [1, 3, 5], [3, 7, 5],
         ];
         TriMesh::new(v, f)
+    }
+
+    /// Found by fuzzing: coordinates near 1e256 gave faces whose areas overflowed to NaN, which
+    /// cleaning kept, and then NaN vertices; an almost flat mesh rescales past f64. Such meshes
+    /// are refused with a clear error.
+    #[test]
+    fn coordinates_that_overflow_are_refused() {
+        let id = Matrix3::identity();
+        for (mesh, scanned) in [
+            (box_mesh(1e160, 1e160, 1e160, id, Vector3::zeros()), true),
+            (box_mesh(1e153, 1e153, 1e153, id, Vector3::zeros()), true),
+            (box_mesh(1e100, 1e100, 1e100, id, Vector3::zeros()), true),
+            (box_mesh(1.0, 1.0, 1e-300, id, Vector3::zeros()), false),
+        ] {
+            let err = canonicalize(&mesh, scanned).unwrap_err();
+            assert!(matches!(err, PreprocessError::OutOfRange(_)), "{err}");
+        }
+        canonicalize(&box_mesh(1e60, 1e60, 1e60, id, Vector3::zeros()), true).unwrap();
     }
 
     #[test]
