@@ -147,3 +147,49 @@ fn a_missing_runtime_says_how_to_install_it() {
     assert_eq!(o.status.code(), Some(1));
     assert!(stderr(&o).contains("no similarity index yet: run `dexnet build`"), "{}", stderr(&o));
 }
+
+#[test]
+fn readers_during_a_build_see_a_snapshot_or_are_told_it_is_busy() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = built(dir.path(), "d.redb");
+    // Rebuild everything with another seed while readers come and go.
+    let mut args = vec!["--db".to_string(), db.display().to_string(), "build".into(), "--seed".into(), "9".into()];
+    args.extend(FAST.iter().map(|s| s.to_string()));
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_dexnet"))
+        .args(&args)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Let the build open the file first: a writer that finds a reader holding it is told it
+    // is busy, too.
+    std::thread::sleep(std::time::Duration::from_millis(700));
+    let csv = dir.path().join("g.csv");
+    let readers: [Vec<&str>; 4] = [
+        vec!["ls", "--json"],
+        vec!["show", "meshes/box_04x06x10", "--json"],
+        vec!["similar", "meshes/box_04x06x10", "--json"],
+        vec!["export", "--format", "csv", "--out", csv.to_str().unwrap(), "--force"],
+    ];
+    let mut rounds = 0;
+    while child.try_wait().unwrap().is_none() && rounds < 20 {
+        for r in &readers {
+            let t0 = std::time::Instant::now();
+            let o = run_dexnet(&db, r);
+            assert!(t0.elapsed() < std::time::Duration::from_secs(20), "`dexnet {}` hung", r.join(" "));
+            if !o.status.success() {
+                let err = stderr(&o);
+                assert!(err.contains("busy") && err.lines().count() == 1, "`dexnet {}`: {err}", r.join(" "));
+            } else if r[0] == "ls" {
+                // A snapshot: every listed object is whole (its stages form a prefix of the pipeline).
+                for obj in json(&o)["objects"].as_array().unwrap() {
+                    assert_eq!(obj["stages"][0], "mesh", "{obj}");
+                }
+            }
+        }
+        rounds += 1;
+    }
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success(), "the build failed: {}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(json(&run_dexnet(&db, &["check", "--json"]))["ok"], true);
+}
