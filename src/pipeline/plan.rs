@@ -102,7 +102,11 @@ pub fn load_object(r: &ReadTx, key: &str, embedding: Vec<f32>) -> Result<PlanObj
         key: key.to_string(),
         what: "grasps",
     })?;
-    let feats = r.features(key)?.filter(|f| f.content_hash == o.content_hash && f.valid.len() == set.grasps.len());
+    // Features of other grasps (resampled since) are not these grasps' features.
+    let hash = super::features::grasps_hash(&set.grasps);
+    let feats = r
+        .features(key)?
+        .filter(|f| f.content_hash == o.content_hash && f.valid.len() == set.grasps.len() && f.grasps_hash == hash);
     let (values, valid) = match &feats {
         Some(f) => (Some((f.values.as_slice(), f.len as usize)), f.valid.clone()),
         None => (None, vec![false; set.grasps.len()]),
