@@ -3,7 +3,7 @@
 
 Seeds come from the project's own fixtures (fixtures/formats, fixtures/records) and a few small
 meshes written here that reach the parsers' rarer branches. The `database` target also gets
-three small redb files made with a dexnet binary (pass its path; without one they are skipped).
+a small redb file (one object, built and released) made with a dexnet binary (pass its path; without one they are skipped).
 Run from the repository root: `python3 fuzz/make_seeds.py [target/release/dexnet]`.
 """
 import math
@@ -165,7 +165,6 @@ def main():
             run = lambda *a: subprocess.run([dexnet, "--db", db, *a], check=True, capture_output=True)
             run("init")
             run("import", cube)
-            shutil.copy(db, os.path.join(CORPUS, "database", "imported_db"))
             run("build", "--sdf-dim", "12", "--sdf-padding", "2", "--grasps", "3", "--samples", "5", "-j", "1")
             run("release", "create", "r1")
             shutil.copy(db, os.path.join(CORPUS, "database", "built_released_db"))

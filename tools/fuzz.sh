@@ -8,8 +8,9 @@
 # Needs a nightly toolchain and cargo-fuzz (`cargo install cargo-fuzz`). Each target reads the
 # committed seeds in fuzz/corpus/TARGET and grows its working corpus in fuzz/corpus.work/TARGET
 # (git-ignored); crashes land in fuzz/artifacts/TARGET and logs in $FUZZ_LOG_DIR (default
-# fuzz/artifacts/logs). `--cmin` merges both corpora into a minimal set that keeps the same
-# coverage and writes it back to fuzz/corpus/TARGET, for committing.
+# fuzz/artifacts/logs). `--cmin` keeps the named seeds of fuzz/make_seeds.py, adds the fewest
+# working-corpus inputs that reach coverage edges they miss (hit counts ignored, inputs cut to
+# 1-2 KB), and writes the set back to fuzz/corpus/TARGET for committing.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -23,6 +24,14 @@ max_len() {
         database) echo 131072 ;;
         preprocess) echo 32768 ;;
         *) echo 16384 ;;
+    esac
+}
+
+# Longest input --cmin adds: short inputs reach the same edges, and keep the corpus small.
+cmin_len() {
+    case "$1" in
+        preprocess) echo 1024 ;;
+        *) echo 2048 ;;
     esac
 }
 
@@ -52,11 +61,13 @@ for t in "${TARGETS[@]}"; do
     mkdir -p "$seeds" "$work" "fuzz/artifacts/$t"
     if [[ $CMIN == 1 ]]; then
         fresh=$(mktemp -d)
-        "$BIN_DIR/$t" -merge=1 -max_len="$(max_len "$t")" -timeout=10 -rss_limit_mb=2048 \
+        # Named seeds stay whole; libFuzzer keeps what the output folder already holds.
+        find "$seeds" -maxdepth 1 -type f -name '*[._]*' -exec cp {} "$fresh" \;
+        "$BIN_DIR/$t" -merge=1 -use_counters=0 -max_len="$(cmin_len "$t")" -timeout=10 -rss_limit_mb=2048 \
             "$fresh" "$seeds" "$work" >"$LOG_DIR/$t.cmin.log" 2>&1
         rm -rf "$seeds"
         mv "$fresh" "$seeds"
-        echo "$t: $(ls "$seeds" | wc -l) seeds, $(du -sh "$seeds" | cut -f1)"
+        echo "$t: $(ls "$seeds" | wc -l) seeds, $(du -sb "$seeds" | cut -f1) bytes"
         continue
     fi
     log=$LOG_DIR/$t.log
