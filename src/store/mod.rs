@@ -534,15 +534,10 @@ impl ReadTx {
 
     /// Every embedding record, in key order, each validated on its own.
     pub fn embeddings(&self) -> Result<Vec<(String, Result<v1::EmbeddingRecord, StoreError>)>, StoreError> {
-        let Some(t) = open_optional(&self.txn, tables::EMBEDDINGS)? else { return Ok(Vec::new()) };
-        let mut out = Vec::new();
-        for item in t.iter()? {
-            let (k, v) = item?;
-            let key = k.value().to_string();
-            let rec = records::from_bytes(v.value()).map_err(|e| StoreError::corrupt("embeddings", &key, e));
-            out.push((key, rec));
+        match open_optional(&self.txn, tables::EMBEDDINGS)? {
+            Some(t) => embeddings_in(&t),
+            None => Ok(Vec::new()),
         }
-        Ok(out)
     }
 
     /// The dataset's similarity index (PCA and HNSW), if built.
@@ -677,6 +672,20 @@ fn keys_of<V: redb::Value + 'static>(t: Option<redb::ReadOnlyTable<&'static str,
         }
     }
     Ok(out)
+}
+
+/// Every record of an embeddings table, in key order, each validated on its own.
+fn embeddings_in(
+    t: &impl ReadableTable<&'static str, tables::Rec<tables::EmbeddingV1>>,
+) -> Result<Vec<(String, Result<v1::EmbeddingRecord, StoreError>)>, StoreError> {
+        let mut out = Vec::new();
+        for item in t.iter()? {
+            let (k, v) = item?;
+            let key = k.value().to_string();
+            let rec = records::from_bytes(v.value()).map_err(|e| StoreError::corrupt("embeddings", &key, e));
+            out.push((key, rec));
+        }
+        Ok(out)
 }
 
 fn decode_features(key: &str, bytes: &[u8]) -> Result<v1::FeatureSetRecord, StoreError> {
@@ -924,15 +933,7 @@ impl WriteTx<'_> {
 
     /// Every embedding record as this transaction sees it, in key order.
     pub fn embeddings(&self) -> Result<Vec<(String, Result<v1::EmbeddingRecord, StoreError>)>, StoreError> {
-        let t = self.txn.open_table(tables::EMBEDDINGS)?;
-        let mut out = Vec::new();
-        for item in t.iter()? {
-            let (k, v) = item?;
-            let key = k.value().to_string();
-            let rec = records::from_bytes(v.value()).map_err(|e| StoreError::corrupt("embeddings", &key, e));
-            out.push((key, rec));
-        }
-        Ok(out)
+        embeddings_in(&self.txn.open_table(tables::EMBEDDINGS)?)
     }
 
     /// The similarity index as this transaction sees it.
