@@ -88,24 +88,7 @@ mod tests {
     use crate::math::{UnitQuaternion, Vector3};
 
     fn box_mesh(sx: Real, sy: Real, sz: Real) -> TriMesh {
-        let v: Vec<Point3> = (0..8)
-            .map(|i| Point3::new(sx * (i & 1) as Real, sy * ((i >> 1) & 1) as Real, sz * ((i >> 2) & 1) as Real))
-            .collect();
-        let f = vec![
-            [0, 2, 1],
-            [1, 2, 3],
-            [4, 5, 6],
-            [5, 7, 6],
-            [0, 1, 4],
-            [1, 5, 4],
-            [2, 6, 3],
-            [3, 6, 7],
-            [0, 4, 2],
-            [2, 4, 6],
-            [1, 3, 5],
-            [3, 7, 5],
-        ];
-        TriMesh::new(v, f)
+        crate::sdf::testmesh::subdivided_box([0.0; 3], [sx, sy, sz], 1)
     }
 
     fn l1(a: &[f32], b: &[f32]) -> f32 {

@@ -469,68 +469,9 @@ pub(crate) mod tests {
     use super::*;
     use approx::assert_relative_eq;
 
-    /// An icosphere of radius `r` about `c`, subdivided `level` times.
+    /// An icosphere of radius `r` about `c`, subdivided `level` times (the shared test shape).
     pub(crate) fn icosphere(c: Point3<f64>, r: f64, level: usize) -> TriMesh {
-        let t = (1.0 + 5f64.sqrt()) / 2.0;
-        let mut v: Vec<Vector3<f64>> = [
-            [-1.0, t, 0.0],
-            [1.0, t, 0.0],
-            [-1.0, -t, 0.0],
-            [1.0, -t, 0.0],
-            [0.0, -1.0, t],
-            [0.0, 1.0, t],
-            [0.0, -1.0, -t],
-            [0.0, 1.0, -t],
-            [t, 0.0, -1.0],
-            [t, 0.0, 1.0],
-            [-t, 0.0, -1.0],
-            [-t, 0.0, 1.0],
-        ]
-        .iter()
-        .map(|p| Vector3::new(p[0], p[1], p[2]).normalize())
-        .collect();
-        let mut f: Vec<[u32; 3]> = vec![
-            [0, 11, 5],
-            [0, 5, 1],
-            [0, 1, 7],
-            [0, 7, 10],
-            [0, 10, 11],
-            [1, 5, 9],
-            [5, 11, 4],
-            [11, 10, 2],
-            [10, 7, 6],
-            [7, 1, 8],
-            [3, 9, 4],
-            [3, 4, 2],
-            [3, 2, 6],
-            [3, 6, 8],
-            [3, 8, 9],
-            [4, 9, 5],
-            [2, 4, 11],
-            [6, 2, 10],
-            [8, 6, 7],
-            [9, 8, 1],
-        ];
-        for _ in 0..level {
-            let mut mid = std::collections::HashMap::new();
-            let mut nf = Vec::with_capacity(f.len() * 4);
-            for tri in &f {
-                let mut m = [0u32; 3];
-                for k in 0..3 {
-                    let (a, b) = (tri[k].min(tri[(k + 1) % 3]), tri[k].max(tri[(k + 1) % 3]));
-                    m[k] = *mid.entry((a, b)).or_insert_with(|| {
-                        v.push((v[a as usize] + v[b as usize]).normalize());
-                        (v.len() - 1) as u32
-                    });
-                }
-                nf.push([tri[0], m[0], m[2]]);
-                nf.push([tri[1], m[1], m[0]]);
-                nf.push([tri[2], m[2], m[1]]);
-                nf.push(m);
-            }
-            f = nf;
-        }
-        TriMesh::new(v.iter().map(|p| c + p * r).collect(), f)
+        crate::sdf::testmesh::icosphere(level as u32, r, [c.x, c.y, c.z])
     }
 
     /// The documented ray direction of pixel (v, u), optical component 1.
@@ -637,24 +578,7 @@ pub(crate) mod tests {
     #[test]
     fn cameras_use_the_largest_box_side() {
         // A 0.2 x 0.1 x 0.05 box off the origin: R = 0.2, cameras at 0.2 and 0.4 from its centre.
-        let v: Vec<Point3<f64>> = (0..8)
-            .map(|i| Point3::new(1.0 + 0.2 * (i & 1) as f64, 0.1 * ((i >> 1) & 1) as f64, 0.05 * ((i >> 2) & 1) as f64))
-            .collect();
-        let f = vec![
-            [0, 2, 1],
-            [1, 2, 3],
-            [4, 5, 6],
-            [5, 7, 6],
-            [0, 1, 4],
-            [1, 5, 4],
-            [2, 6, 3],
-            [3, 6, 7],
-            [0, 4, 2],
-            [2, 4, 6],
-            [1, 3, 5],
-            [3, 7, 5],
-        ];
-        let mesh = TriMesh::new(v, f);
+        let mesh = crate::sdf::testmesh::subdivided_box([1.0, 0.0, 0.0], [1.2, 0.1, 0.05], 1);
         let views = render_views(&mesh, &ViewParams::default());
         assert_relative_eq!(views.scale, 0.2, epsilon = 1e-12);
         assert_eq!(views.pixels.len(), NUM_VIEWS * VIEW_SIZE * VIEW_SIZE);

@@ -603,22 +603,8 @@ pub(crate) mod tests {
 
     /// The unit cube `[0, 1]^3`, outward-wound.
     pub(crate) fn cube() -> (Vec<[f64; 3]>, Vec<[u32; 3]>) {
-        let v: Vec<[f64; 3]> = (0..8).map(|i| [(i & 1) as f64, ((i >> 1) & 1) as f64, ((i >> 2) & 1) as f64]).collect();
-        let f = vec![
-            [0, 2, 1],
-            [1, 2, 3],
-            [4, 5, 6],
-            [5, 7, 6],
-            [0, 1, 4],
-            [1, 5, 4],
-            [2, 6, 3],
-            [3, 6, 7],
-            [0, 4, 2],
-            [2, 4, 6],
-            [1, 3, 5],
-            [3, 7, 5],
-        ];
-        (v, f)
+        let m = crate::sdf::testmesh::subdivided_box([0.0; 3], [1.0; 3], 1);
+        (m.vertices.iter().map(|p| [p.x, p.y, p.z]).collect(), m.faces)
     }
 
     fn pixel(rgb: &[u8], w: u32, (u, v): (f64, f64)) -> [u8; 3] {
