@@ -54,10 +54,8 @@ fn object(rng: &mut ChaCha8Rng, protos: &[Vec<f32>], embedding: Vec<f32>) -> Obj
             let mut u = || rng.random::<f64>() * 2.0 - 1.0;
             let center = [0.04 * u(), 0.04 * u(), 0.04 * u()];
             let axis = [u(), u(), u()];
-            let contacts = [
-                [0.05 * u(), 0.05 * u(), 0.05 * u()],
-                [0.05 * u(), 0.05 * u(), 0.05 * u()],
-            ];
+            let contacts =
+                [[0.05 * u(), 0.05 * u(), 0.05 * u()], [0.05 * u(), 0.05 * u(), 0.05 * u()]];
             let gradients = proto.iter().map(|&g| g + 0.15 * normal(rng)).collect();
             GraspFeatures::from_geometry(center, axis, contacts, [0.0; 3], gradients)
         })
@@ -72,9 +70,8 @@ fn median(v: &mut [f64]) -> f64 {
 
 fn main() {
     let mut rng = ChaCha8Rng::seed_from_u64(2016);
-    let protos: Vec<Vec<f32>> = (0..25)
-        .map(|_| (0..676).map(|_| 0.5 * normal(&mut rng)).collect())
-        .collect();
+    let protos: Vec<Vec<f32>> =
+        (0..25).map(|_| (0..676).map(|_| 0.5 * normal(&mut rng)).collect()).collect();
     let emb = |rng: &mut ChaCha8Rng| -> Vec<f32> { (0..100).map(|_| 0.1 * normal(rng)).collect() };
     let e0 = emb(&mut rng);
     let cands = object(&mut rng, &protos, e0);
@@ -86,11 +83,7 @@ fn main() {
             PriorObject { features, pf }
         })
         .collect();
-    let bw = Bandwidths {
-        grasp: 1.0,
-        gradient: 8.0,
-        shape: 1.0,
-    };
+    let bw = Bandwidths { grasp: 1.0, gradient: 8.0, shape: 1.0 };
 
     let t = Instant::now();
     let kk = candidate_kernel(&cands, &bw).unwrap();
@@ -128,11 +121,8 @@ fn main() {
 
     // A stress case for `best()`: bandwidths 4x wider, so most pairs of arms are strongly
     // correlated and many arms have nearly the same posterior.
-    let wide = Bandwidths {
-        grasp: 4.0 * bw.grasp,
-        gradient: 4.0 * bw.gradient,
-        shape: 4.0 * bw.shape,
-    };
+    let wide =
+        Bandwidths { grasp: 4.0 * bw.grasp, gradient: 4.0 * bw.gradient, shape: 4.0 * bw.shape };
     let wide_model = Arc::new(ArmModel::from_features(&cands, &priors, &wide).unwrap());
     let kw = candidate_kernel(&cands, &wide).unwrap();
     let mean_w = kw.values().iter().map(|&v| v as f64).sum::<f64>() / (K * K) as f64;
@@ -154,10 +144,8 @@ fn main() {
             quality = 0.0;
             for trial in 0..TRIALS {
                 let mut pl = Planner::new(policy, model.clone(), ChaCha8Rng::seed_from_u64(trial));
-                let mut src = Bernoulli {
-                    p: truth.clone(),
-                    rng: ChaCha8Rng::seed_from_u64(1000 + trial),
-                };
+                let mut src =
+                    Bernoulli { p: truth.clone(), rng: ChaCha8Rng::seed_from_u64(1000 + trial) };
                 for _ in 0..ITERATIONS {
                     let t0 = Instant::now();
                     black_box(pl.step(&mut src));
@@ -175,10 +163,8 @@ fn main() {
             let p90 = total[total.len() * 9 / 10];
             reps.push([m, median(&mut step), median(&mut best), mean, p90]);
         }
-        let [m_total, m_step, m_best, mean, p90] = *reps
-            .iter()
-            .min_by(|x, y| x[0].total_cmp(&y[0]))
-            .expect("3 repetitions");
+        let [m_total, m_step, m_best, mean, p90] =
+            *reps.iter().min_by(|x, y| x[0].total_cmp(&y[0])).expect("3 repetitions");
         println!(
             "{name:>11}: median {m_total:6.2} us per iteration (step {m_step:6.2} + best {m_best:5.2}), mean {mean:6.2} us, p90 {p90:6.2} us; normalised P_F of best at T = {ITERATIONS}: {:.3}",
             quality / TRIALS as f64

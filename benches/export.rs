@@ -39,7 +39,15 @@ impl Lcg {
 fn synthetic(objects: usize, grasps: usize) -> Vec<ExportObject> {
     let mut rng = Lcg(0x5eed);
     let cube = TriMesh::new(
-        (0..8).map(|i| Point3::new((i & 1) as f64 * 0.04 - 0.02, (i >> 1 & 1) as f64 * 0.04 - 0.02, (i >> 2) as f64 * 0.04 - 0.02)).collect(),
+        (0..8)
+            .map(|i| {
+                Point3::new(
+                    (i & 1) as f64 * 0.04 - 0.02,
+                    (i >> 1 & 1) as f64 * 0.04 - 0.02,
+                    (i >> 2) as f64 * 0.04 - 0.02,
+                )
+            })
+            .collect(),
         vec![[0, 1, 3], [0, 3, 2]],
     );
     let per = grasps / objects;
@@ -54,7 +62,8 @@ fn synthetic(objects: usize, grasps: usize) -> Vec<ExportObject> {
                     let norm = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
                     a.iter_mut().for_each(|x| *x /= norm);
                     let h = 0.01 + rng.next() * 0.03;
-                    let p = |s: f64| [c[0] + s * h * a[0], c[1] + s * h * a[1], c[2] + s * h * a[2]];
+                    let p =
+                        |s: f64| [c[0] + s * h * a[0], c[1] + s * h * a[1], c[2] + s * h * a[2]];
                     let successes = (rng.next() * 51.0) as u32;
                     ExportGrasp {
                         id,
@@ -113,7 +122,10 @@ fn python() -> Option<PathBuf> {
     }
     candidates.push("python3".into());
     candidates.into_iter().find(|p| {
-        Command::new(p).args(["-c", "import numpy, pandas, h5py"]).output().is_ok_and(|o| o.status.success())
+        Command::new(p)
+            .args(["-c", "import numpy, pandas, h5py"])
+            .output()
+            .is_ok_and(|o| o.status.success())
     })
 }
 
@@ -135,7 +147,10 @@ fn main() {
         npz::write_npz(&objects, &mut f).unwrap();
     });
     let size = |p: &Path| std::fs::metadata(p).map(|m| m.len() as f64 / 1e6).unwrap_or(0.0);
-    println!("export benchmark: {n} grasps over {m} objects, median of {runs} runs, {} cores", std::thread::available_parallelism().map_or(1, |n| n.get()));
+    println!(
+        "export benchmark: {n} grasps over {m} objects, median of {runs} runs, {} cores",
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    );
     println!("  dexnet csv  {t_csv:7.3} s  ({:.0} MB)", size(&csv_path));
     println!("  dexnet npz  {t_npz:7.3} s  ({:.0} MB)", size(&npz_path));
 
@@ -159,8 +174,23 @@ fn main() {
     let peer = |k: &str| doc[k].as_f64().unwrap_or(f64::NAN);
     let (p_csv, p_npz, p_h5) = (peer("pandas_to_csv_s"), peer("numpy_savez_s"), peer("h5py_s"));
     println!("  peers: pandas {}, numpy {}, h5py {}", doc["pandas"], doc["numpy"], doc["h5py"]);
-    println!("  pandas to_csv        {p_csv:7.3} s  ({:.0} MB)   pandas / dexnet = {:.1}x", peer("csv_mb"), p_csv / t_csv);
-    println!("  numpy savez          {p_npz:7.3} s  ({:.0} MB)   numpy / dexnet = {:.1}x", peer("npz_mb"), p_npz / t_npz);
-    println!("  h5py (same arrays)   {p_h5:7.3} s  ({:.0} MB)   h5py / dexnet npz = {:.1}x", peer("h5_mb"), p_h5 / t_npz);
-    println!("  pandas reads dexnet's csv: {} rows; dexnet's npz entries byte-identical to numpy's: {}", doc["csv_rows"], doc["npz_equal"]);
+    println!(
+        "  pandas to_csv        {p_csv:7.3} s  ({:.0} MB)   pandas / dexnet = {:.1}x",
+        peer("csv_mb"),
+        p_csv / t_csv
+    );
+    println!(
+        "  numpy savez          {p_npz:7.3} s  ({:.0} MB)   numpy / dexnet = {:.1}x",
+        peer("npz_mb"),
+        p_npz / t_npz
+    );
+    println!(
+        "  h5py (same arrays)   {p_h5:7.3} s  ({:.0} MB)   h5py / dexnet npz = {:.1}x",
+        peer("h5_mb"),
+        p_h5 / t_npz
+    );
+    println!(
+        "  pandas reads dexnet's csv: {} rows; dexnet's npz entries byte-identical to numpy's: {}",
+        doc["csv_rows"], doc["npz_equal"]
+    );
 }

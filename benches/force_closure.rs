@@ -52,10 +52,7 @@ fn load(path: &str, name: &str) -> Collection {
             all[o..o + s["count"].as_u64().unwrap() as usize].to_vec()
         })
         .collect();
-    Collection {
-        name: name.to_owned(),
-        sets,
-    }
+    Collection { name: name.to_owned(), sets }
 }
 
 /// xorshift64*, enough for benchmark inputs.
@@ -91,11 +88,7 @@ fn realistic_grasps(n: usize) -> (Vec<(Contact, Contact, Real)>, WrenchParams) {
             let p2 = Point3::from(-axis * 0.03 + rng.vector() * 0.005);
             let n1 = (-axis + rng.vector() * 0.3).normalize();
             let n2 = (axis + rng.vector() * 0.3).normalize();
-            (
-                Contact::new(p1, n1),
-                Contact::new(p2, n2),
-                (0.5 + 0.1 * rng.normal()).max(0.0),
-            )
+            (Contact::new(p1, n1), Contact::new(p2, n2), (0.5 + 0.1 * rng.normal()).max(0.0))
         })
         .collect();
     (grasps, params)
@@ -119,10 +112,7 @@ fn time(count: usize, min_time: f64, mut f: impl FnMut() -> usize) -> (f64, usiz
 
 fn main() {
     let mut args = std::env::args().skip(1);
-    let fixture = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/fixtures/closure/wrench_sets.json"
-    );
+    let fixture = concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/closure/wrench_sets.json");
     let mut collections = vec![load(fixture, "fixture")];
     let mut answers_path = None;
     let mut min_time = 1.0;
@@ -130,19 +120,14 @@ fn main() {
         match arg.as_str() {
             "--sets" => {
                 let path = args.next().expect("--sets needs a path");
-                let name = std::path::Path::new(&path)
-                    .file_stem()
-                    .unwrap()
-                    .to_string_lossy()
-                    .into_owned();
+                let name =
+                    std::path::Path::new(&path).file_stem().unwrap().to_string_lossy().into_owned();
                 collections.push(load(&path, &name));
             }
             "--answers" => answers_path = Some(args.next().expect("--answers needs a path")),
             "--min-time" => {
-                min_time = args
-                    .next()
-                    .and_then(|s| s.parse().ok())
-                    .expect("--min-time needs seconds")
+                min_time =
+                    args.next().and_then(|s| s.parse().ok()).expect("--min-time needs seconds")
             }
             _ => {} // cargo passes --bench
         }
@@ -150,30 +135,19 @@ fn main() {
     let (grasps, params) = realistic_grasps(4000);
     let built: Vec<Vec<Wrench>> = grasps
         .iter()
-        .map(|(a, b, mu)| {
-            WrenchSet::from_contacts(&[*a, *b], *mu, &params)
-                .unwrap()
-                .to_vec()
-        })
+        .map(|(a, b, mu)| WrenchSet::from_contacts(&[*a, *b], *mu, &params).unwrap().to_vec())
         .collect();
-    collections.push(Collection {
-        name: "rust_grasps".into(),
-        sets: built,
-    });
+    collections.push(Collection { name: "rust_grasps".into(), sets: built });
 
-    let mut answers = answers_path
-        .as_ref()
-        .map(|p| std::io::BufWriter::new(std::fs::File::create(p).unwrap()));
+    let mut answers =
+        answers_path.as_ref().map(|p| std::io::BufWriter::new(std::fs::File::create(p).unwrap()));
     println!(
         "{:<14} {:>6} {:>9} {:>14} {:>10}",
         "collection", "sets", "closure", "evals/s", "us/eval"
     );
     for c in &collections {
         let (rate, inside) = time(c.sets.len(), min_time, || {
-            c.sets
-                .iter()
-                .filter(|s| force_closure(black_box(s.as_slice())))
-                .count()
+            c.sets.iter().filter(|s| force_closure(black_box(s.as_slice()))).count()
         });
         println!(
             "{:<14} {:>6} {:>9} {:>14.0} {:>10.3}",
@@ -183,12 +157,7 @@ fn main() {
             rate,
             1e6 / rate
         );
-        println!(
-            "RESULT force_closure {} {} {} {rate:.1}",
-            c.name,
-            c.sets.len(),
-            inside
-        );
+        println!("RESULT force_closure {} {} {} {rate:.1}", c.name, c.sets.len(), inside);
         if let Some(out) = answers.as_mut() {
             for (i, s) in c.sets.iter().enumerate() {
                 writeln!(out, "{} {i} {}", c.name, force_closure(s) as u8).unwrap();
@@ -209,10 +178,7 @@ fn main() {
         rate,
         1e6 / rate
     );
-    println!(
-        "RESULT grasp_force_closure rust_grasps {} {inside} {rate:.1}",
-        grasps.len()
-    );
+    println!("RESULT grasp_force_closure rust_grasps {} {inside} {rate:.1}", grasps.len());
     let sample: Vec<&Vec<Wrench>> = collections.last().unwrap().sets.iter().take(200).collect();
     let (rate, _) = time(sample.len(), min_time, || {
         sample.iter().filter(|s| ferrari_canny_l1(s) > 0.0).count()
@@ -225,8 +191,5 @@ fn main() {
         rate,
         1e6 / rate
     );
-    println!(
-        "RESULT ferrari_canny_l1 rust_grasps {} 0 {rate:.1}",
-        sample.len()
-    );
+    println!("RESULT ferrari_canny_l1 rust_grasps {} 0 {rate:.1}", sample.len());
 }

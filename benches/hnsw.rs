@@ -45,29 +45,17 @@ fn env_list(name: &str, default: &str) -> Vec<usize> {
 fn median(v: &[f64]) -> f64 {
     let mut v = v.to_vec();
     v.sort_by(|a, b| a.total_cmp(b));
-    if v.is_empty() {
-        f64::NAN
-    } else {
-        v[v.len() / 2]
-    }
+    if v.is_empty() { f64::NAN } else { v[v.len() / 2] }
 }
 
 fn read_f32(path: &Path) -> Option<Vec<f32>> {
     let b = std::fs::read(path).ok()?;
-    Some(
-        b.chunks_exact(4)
-            .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
-            .collect(),
-    )
+    Some(b.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect())
 }
 
 fn read_i32(path: &Path) -> Option<Vec<i32>> {
     let b = std::fs::read(path).ok()?;
-    Some(
-        b.chunks_exact(4)
-            .map(|c| i32::from_le_bytes(c.try_into().unwrap()))
-            .collect(),
-    )
+    Some(b.chunks_exact(4).map(|c| i32::from_le_bytes(c.try_into().unwrap())).collect())
 }
 
 /// One hnswlib run's figures (a JSON line from `hnsw_peer.py`).
@@ -83,13 +71,7 @@ struct Peer {
 }
 
 fn json_number(text: &str, key: &str) -> Option<f64> {
-    text.split(&format!("\"{key}\": "))
-        .nth(1)?
-        .split([',', '}'])
-        .next()?
-        .trim()
-        .parse()
-        .ok()
+    text.split(&format!("\"{key}\": ")).nth(1)?.split([',', '}']).next()?.trim().parse().ok()
 }
 
 impl Peer {
@@ -157,16 +139,9 @@ fn query_pass(index: &Index, data: &Data, ef: usize) -> (f64, f64, f64) {
     let mut hits = 0usize;
     for (i, r) in found.iter().enumerate() {
         let gt = &data.gt[i * K..(i + 1) * K];
-        hits += r
-            .iter()
-            .filter(|(id, _)| gt.contains(&(*id as i32)))
-            .count();
+        hits += r.iter().filter(|(id, _)| gt.contains(&(*id as i32))).count();
     }
-    (
-        nq as f64 / total,
-        median(&lat) * 1e6,
-        hits as f64 / (nq * K) as f64,
-    )
+    (nq as f64 / total, median(&lat) * 1e6, hits as f64 / (nq * K) as f64)
 }
 
 /// Queries per second at `target` recall, interpolating between the two sweep points around it
@@ -179,11 +154,7 @@ fn at_recall(curve: &[(f64, f64)], target: f64) -> Option<f64> {
         return (c[0].0 >= target).then_some(c[0].1);
     }
     let (a, b) = (c[hi - 1], c[hi]);
-    let t = if b.0 > a.0 {
-        (target - a.0) / (b.0 - a.0)
-    } else {
-        1.0
-    };
+    let t = if b.0 > a.0 { (target - a.0) / (b.0 - a.0) } else { 1.0 };
     Some((a.1.ln() + t * (b.1.ln() - a.1.ln())).exp())
 }
 
@@ -207,11 +178,8 @@ fn main() {
     );
     for &n in &ns {
         // Recall 0.95 needs ef near 140 at 10,000 items and near 1,100 at 100,000.
-        let default_efs = if n <= 20_000 {
-            "32,64,128,192,256,384"
-        } else {
-            "64,256,512,1024,1536"
-        };
+        let default_efs =
+            if n <= 20_000 { "32,64,128,192,256,384" } else { "64,256,512,1024,1536" };
         let efs = env_list("HNSW_BENCH_EF", default_efs);
         // A peer run rebuilds its index: a few seconds at 10,000 items, about a minute at 100,000.
         let runs = env_list("HNSW_BENCH_RUNS", if n <= 20_000 { "3" } else { "1" })
@@ -268,9 +236,7 @@ fn main() {
         );
         let t = Instant::now();
         let mut grown = Index::from_bytes(&bytes).expect("from_bytes");
-        grown
-            .insert(u64::MAX, &data.queries[..D])
-            .expect("insert after reload");
+        grown.insert(u64::MAX, &data.queries[..D]).expect("insert after reload");
         println!(
             "first insert after from_bytes (rebuilds the hnsw_rs graph): {:.2} s",
             t.elapsed().as_secs_f64()
@@ -326,11 +292,7 @@ fn main() {
                 peer_curve.push((pr, pq));
             }
             let fmt = |x: f64, p: usize| {
-                if x.is_nan() {
-                    "-".to_string()
-                } else {
-                    format!("{x:.p$}")
-                }
+                if x.is_nan() { "-".to_string() } else { format!("{x:.p$}") }
             };
             println!(
                 "| {ef} | {ours_rec:.3} | {:.0} | {:.0} | {} | {} | {} |",
@@ -348,10 +310,7 @@ fn main() {
             println!("| recall@10 | dexnet q/s | hnswlib q/s | ratio dexnet/hnswlib |");
             println!("|---:|---:|---:|---:|");
             for target in [0.90, 0.95, 0.98] {
-                let (o, p) = (
-                    at_recall(&ours_curve, target),
-                    at_recall(&peer_curve, target),
-                );
+                let (o, p) = (at_recall(&ours_curve, target), at_recall(&peer_curve, target));
                 let fmt = |x: Option<f64>| x.map_or("-".to_string(), |x| format!("{x:.0}"));
                 let ratio = match (o, p) {
                     (Some(o), Some(p)) => format!("{:.2}", o / p),

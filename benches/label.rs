@@ -15,16 +15,25 @@ use dexnet::sdf;
 
 fn main() {
     let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    let mut meshes: Vec<std::path::PathBuf> = std::env::args().skip(1).filter(|a| !a.starts_with('-')).map(Into::into).collect();
+    let mut meshes: Vec<std::path::PathBuf> =
+        std::env::args().skip(1).filter(|a| !a.starts_with('-')).map(Into::into).collect();
     if meshes.is_empty() {
         let ycb = root.join("../shared/meshes/ycb");
-        let mut names: Vec<_> = std::fs::read_dir(&ycb).unwrap().filter_map(|e| e.ok()).map(|e| e.path()).collect();
+        let mut names: Vec<_> =
+            std::fs::read_dir(&ycb).unwrap().filter_map(|e| e.ok()).map(|e| e.path()).collect();
         names.sort();
-        meshes = names.into_iter().map(|p| p.join("google_16k/textured.obj")).filter(|p| p.exists()).collect();
+        meshes = names
+            .into_iter()
+            .map(|p| p.join("google_16k/textured.obj"))
+            .filter(|p| p.exists())
+            .collect();
     }
     let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
     let opts = BuildOptions::default();
-    println!("{:<48} {:>7} {:>8} {:>8} {:>9} {:>8} {:>8}", "mesh (1 thread)", "faces", "sdf s", "sample s", "P_F s", "total s", "grasps");
+    println!(
+        "{:<48} {:>7} {:>8} {:>8} {:>9} {:>8} {:>8}",
+        "mesh (1 thread)", "faces", "sdf s", "sample s", "P_F s", "total s", "grasps"
+    );
     let mut totals = Vec::new();
     for path in &meshes {
         let bytes = std::fs::read(path).unwrap();
@@ -36,13 +45,19 @@ fn main() {
             let t1 = Instant::now();
             let view = grid.view();
             let mut rng = build::object_rng(0, &[0; 32], "grasps", 0);
-            let sampled = antipodal::sample(&can.mesh, &view, &opts.gripper, &opts.sampler, &mut rng);
+            let sampled =
+                antipodal::sample(&can.mesh, &view, &opts.gripper, &opts.sampler, &mut rng);
             let t2 = Instant::now();
             let set = build::grasp_set_record(&sampled, build::grasp_params_record(&opts), [0; 32]);
             let q = build::label_grasps(&view, &set, build::torque_scale(&can.mesh), &opts);
             std::hint::black_box(&q);
             let t3 = Instant::now();
-            ((t1 - t0).as_secs_f64(), (t2 - t1).as_secs_f64(), (t3 - t2).as_secs_f64(), set.grasps.len())
+            (
+                (t1 - t0).as_secs_f64(),
+                (t2 - t1).as_secs_f64(),
+                (t3 - t2).as_secs_f64(),
+                set.grasps.len(),
+            )
         });
         let total = t_sdf + t_sample + t_pf;
         totals.push(total);

@@ -31,12 +31,19 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 fn main() {
     let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    let mut meshes: Vec<std::path::PathBuf> = std::env::args().skip(1).filter(|a| !a.starts_with('-')).map(Into::into).collect();
+    let mut meshes: Vec<std::path::PathBuf> =
+        std::env::args().skip(1).filter(|a| !a.starts_with('-')).map(Into::into).collect();
     if meshes.is_empty() {
         let ycb = root.join("../shared/meshes/ycb");
-        let mut names: Vec<_> = std::fs::read_dir(&ycb).unwrap().filter_map(|e| e.ok()).map(|e| e.path()).collect();
+        let mut names: Vec<_> =
+            std::fs::read_dir(&ycb).unwrap().filter_map(|e| e.ok()).map(|e| e.path()).collect();
         names.sort();
-        meshes = names.into_iter().map(|p| p.join("google_16k/textured.obj")).filter(|p| p.exists()).take(6).collect();
+        meshes = names
+            .into_iter()
+            .map(|p| p.join("google_16k/textured.obj"))
+            .filter(|p| p.exists())
+            .take(6)
+            .collect();
     }
     let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
     let mut opts = BuildOptions::default();
@@ -58,20 +65,34 @@ fn main() {
             let grid = sdf::compute(&can.mesh, &opts.sdf).unwrap();
             let view = grid.view();
             let mut rng = build::object_rng(0, &[0; 32], "grasps", 0);
-            let sampled = antipodal::sample(&can.mesh, &view, &opts.gripper, &opts.sampler, &mut rng);
-            let mut set = build::grasp_set_record(&sampled, build::grasp_params_record(&opts), [0; 32]);
-            set.quality = Some(build::label_grasps(&view, &set, build::torque_scale(&can.mesh), &opts));
-            let f = dexnet::pipeline::features::feature_set(&view, &set.grasps, [0; 32], &opts.features);
+            let sampled =
+                antipodal::sample(&can.mesh, &view, &opts.gripper, &opts.sampler, &mut rng);
+            let mut set =
+                build::grasp_set_record(&sampled, build::grasp_params_record(&opts), [0; 32]);
+            set.quality =
+                Some(build::label_grasps(&view, &set, build::torque_scale(&can.mesh), &opts));
+            let f = dexnet::pipeline::features::feature_set(
+                &view,
+                &set.grasps,
+                [0; 32],
+                &opts.features,
+            );
             // No CNN here: the shape term compares a constant, so it does not weigh in.
             let features = ObjectFeatures {
                 embedding: vec![0.0; 100],
-                grasps: plan::grasp_features(&set.grasps, Some((f.values.as_slice(), f.len as usize))),
+                grasps: plan::grasp_features(
+                    &set.grasps,
+                    Some((f.values.as_slice(), f.len as usize)),
+                ),
             };
             let name = path.strip_prefix(&root).unwrap_or(path).display().to_string();
             Obj { name, grid, set, features, torque: build::torque_scale(&can.mesh) }
         })
         .collect();
-    println!("{:<44} {:>5} {:>12} {:>12} {:>12}", "object (1 thread, 2000 iterations)", "K", "uniform us", "thompson us", "dexnet us");
+    println!(
+        "{:<44} {:>5} {:>12} {:>12} {:>12}",
+        "object (1 thread, 2000 iterations)", "K", "uniform us", "thompson us", "dexnet us"
+    );
     let mut all: Vec<Vec<f64>> = vec![Vec::new(); 3];
     for (i, o) in objs.iter().enumerate() {
         let priors: Vec<PriorObject> = objs
@@ -86,21 +107,31 @@ fn main() {
         let bw = Bandwidths::default();
         let correlated = Arc::new(ArmModel::from_features(&o.features, &priors, &bw).unwrap());
         let independent = Arc::new(ArmModel::independent(o.set.grasps.len()).unwrap());
-        let params = plan::robust_params(o.set.quality.as_ref().map(|q| &q.params), o.torque, opts.gripper);
+        let params =
+            plan::robust_params(o.set.quality.as_ref().map(|q| &q.params), o.torque, opts.gripper);
         let view = o.grid.view();
         let mut row = Vec::new();
         for (pi, policy) in Policy::ALL.into_iter().enumerate() {
-            let model = if policy == Policy::Dexnet { correlated.clone() } else { independent.clone() };
+            let model =
+                if policy == Policy::Dexnet { correlated.clone() } else { independent.clone() };
             let times: Vec<f64> = (0..RUNS)
                 .map(|run| {
                     pool.install(|| {
-                        let (choices, samples) = plan::run_rngs(run as u64, &[0; 32], policy.name());
+                        let (choices, samples) =
+                            plan::run_rngs(run as u64, &[0; 32], policy.name());
                         let mut reward = ClosureReward::new(&view, &o.set.grasps, params, samples);
                         let t0 = Instant::now();
                         // The experiment's loop: a step and the best arm after every iteration.
-                        let r = plan::run_plan(policy, model.clone(), choices, &mut reward, ITERATIONS, |_, p| {
-                            std::hint::black_box(p.best());
-                        });
+                        let r = plan::run_plan(
+                            policy,
+                            model.clone(),
+                            choices,
+                            &mut reward,
+                            ITERATIONS,
+                            |_, p| {
+                                std::hint::black_box(p.best());
+                            },
+                        );
                         std::hint::black_box(r);
                         t0.elapsed().as_secs_f64() * 1e6 / ITERATIONS as f64
                     })
@@ -110,8 +141,16 @@ fn main() {
             all[pi].push(m);
             row.push(m);
         }
-        let name: String = o.name.chars().rev().take(44).collect::<String>().chars().rev().collect();
-        println!("{:<44} {:>5} {:>12.2} {:>12.2} {:>12.2}", name, o.set.grasps.len(), row[0], row[1], row[2]);
+        let name: String =
+            o.name.chars().rev().take(44).collect::<String>().chars().rev().collect();
+        println!(
+            "{:<44} {:>5} {:>12.2} {:>12.2} {:>12.2}",
+            name,
+            o.set.grasps.len(),
+            row[0],
+            row[1],
+            row[2]
+        );
     }
     println!(
         "median over objects: uniform {:.2} us, thompson {:.2} us, dexnet {:.2} us per iteration (target < 50 us; paper 16,000 / 17,000 / 22,000 us)",

@@ -42,13 +42,7 @@ fn read_obj(path: &Path) -> Option<TriMesh> {
                 let n = vertices.len() as i64;
                 let idx: Vec<u32> = it
                     .filter_map(|s| s.split('/').next()?.parse::<i64>().ok())
-                    .map(|i| {
-                        if i < 0 {
-                            (n + i) as u32
-                        } else {
-                            (i - 1) as u32
-                        }
-                    })
+                    .map(|i| if i < 0 { (n + i) as u32 } else { (i - 1) as u32 })
                     .collect();
                 for k in 1..idx.len().saturating_sub(1) {
                     faces.push([idx[0], idx[k], idx[k + 1]]);
@@ -70,11 +64,7 @@ fn env_list(name: &str, default: &str) -> Vec<u32> {
 
 fn median(v: &mut [f64]) -> f64 {
     v.sort_by(|a, b| a.total_cmp(b));
-    if v.is_empty() {
-        f64::NAN
-    } else {
-        v[v.len() / 2]
-    }
+    if v.is_empty() { f64::NAN } else { v[v.len() / 2] }
 }
 
 struct Peer {
@@ -100,24 +90,15 @@ impl Peer {
             .output()
             .ok()?;
         let text = String::from_utf8_lossy(&o.stdout);
-        let secs: f64 = text
-            .split("\"seconds\": ")
-            .nth(1)?
-            .split([',', '}'])
-            .next()?
-            .trim()
-            .parse()
-            .ok()?;
+        let secs: f64 =
+            text.split("\"seconds\": ").nth(1)?.split([',', '}']).next()?.trim().parse().ok()?;
         let (_, values) = io::read_npy(&mut std::fs::File::open(out).ok()?).ok()?;
         Some((secs, values))
     }
 }
 
 fn time_dexnet(mesh: &TriMesh, dim: u32, threads: u32) -> (f64, SdfGrid) {
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads as usize)
-        .build()
-        .unwrap();
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads as usize).build().unwrap();
     let params = SdfParams { dim, padding: 5 };
     pool.install(|| {
         let t = Instant::now();
@@ -141,11 +122,7 @@ fn accuracy(mesh: &TriMesh, g: &SdfGrid, n: usize) -> (f64, f64, f64) {
             let p = g.point(c / (d * d), (c / d) % d, c % d);
             let exact = reference::signed_distance(mesh, &p);
             let v = g.values[c] as f64;
-            (
-                (v.abs() - exact.abs()).abs() / h,
-                exact / h,
-                v.signum() == exact.signum(),
-            )
+            ((v.abs() - exact.abs()).abs() / h, exact / h, v.signum() == exact.signum())
         })
         .collect();
     let (mut near, mut far, mut n_sign, mut ok) = (0.0f64, 0.0f64, 0usize, 0usize);
@@ -175,13 +152,7 @@ fn query_rate<V: ?Sized + sdf::GridValues>(view: &SdfView<'_, V>, n: usize) -> f
         (s >> 11) as f64 / (1u64 << 53) as f64
     };
     let pts: Vec<Point3> = (0..n)
-        .map(|_| {
-            Point3::new(
-                lo[0] + span * next(),
-                lo[1] + span * next(),
-                lo[2] + span * next(),
-            )
-        })
+        .map(|_| Point3::new(lo[0] + span * next(), lo[1] + span * next(), lo[2] + span * next()))
         .collect();
     let mut best = f64::INFINITY;
     let mut acc = Vector3::zeros();
@@ -206,10 +177,8 @@ fn main() {
     let shared = std::env::var("DEXNET_SHARED")
         .map(PathBuf::from)
         .unwrap_or_else(|_| root.join("../shared"));
-    let runs: usize = std::env::var("SDF_BENCH_RUNS")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(3);
+    let runs: usize =
+        std::env::var("SDF_BENCH_RUNS").ok().and_then(|s| s.parse().ok()).unwrap_or(3);
     let dims = env_list("SDF_BENCH_DIMS", "100,128");
     let threads = env_list("SDF_BENCH_THREADS", "1,2");
     let peer = Peer::find(&peers);
@@ -222,10 +191,7 @@ fn main() {
 
     let mut meshes: Vec<(String, PathBuf)> = Vec::new();
     for name in ["sphere_20k", "mug"] {
-        meshes.push((
-            name.to_string(),
-            peers.join("data").join(format!("{name}.obj")),
-        ));
+        meshes.push((name.to_string(), peers.join("data").join(format!("{name}.obj"))));
     }
     let mut ycb: Vec<PathBuf> = std::fs::read_dir(shared.join("meshes/ycb"))
         .map(|r| {
@@ -305,10 +271,7 @@ fn main() {
     );
     for (name, mesh, g) in &grids {
         let (near, far, sign) = accuracy(mesh, g, 3000);
-        println!(
-            "{:<18} {:>4} {:>12.5} {:>12.4} {:>12.5}",
-            name, g.dim, near, far, sign
-        );
+        println!("{:<18} {:>4} {:>12.5} {:>12.4} {:>12.5}", name, g.dim, near, far, sign);
     }
 
     if let Some((_, _, g)) = grids.first() {

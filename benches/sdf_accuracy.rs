@@ -24,13 +24,19 @@ fn main() {
         by_dataset.entry(c.dataset.clone()).or_default().push(c);
     }
     let params = SdfParams { dim: 32, padding: 5 };
-    println!("{:<12} {:>6} {:>12} {:>14} {:>14}", "dataset", "meshes", "min sign %", "max near vox", "max far vox");
+    println!(
+        "{:<12} {:>6} {:>12} {:>14} {:>14}",
+        "dataset", "meshes", "min sign %", "max near vox", "max far vox"
+    );
     for (dataset, cands) in by_dataset {
         let mut worst = (1.0f64, 0.0f64, 0.0f64);
         let mut n = 0;
         for c in cands.iter().take(per) {
             let bytes = std::fs::read(&c.path).unwrap();
-            let Ok(mesh) = import::parse(&bytes, import::Format::from_path(&c.path).unwrap()) else { continue };
+            let Ok(mesh) = import::parse(&bytes, import::Format::from_path(&c.path).unwrap())
+            else {
+                continue;
+            };
             let mesh = preprocess::canonicalize(&mesh, c.scanned).unwrap().mesh;
             let grid = sdf::compute(&mesh, &params).unwrap();
             let h = grid.voxel_size;
@@ -38,10 +44,18 @@ fn main() {
             let stats: Vec<(bool, bool, f64, f64)> = (0..grid.values.len())
                 .into_par_iter()
                 .map(|v| {
-                    let r = reference::signed_distance(&mesh, &grid.point(v / (d * d), (v / d) % d, v % d));
+                    let r = reference::signed_distance(
+                        &mesh,
+                        &grid.point(v / (d * d), (v / d) % d, v % d),
+                    );
                     let g = grid.values[v] as f64;
                     let err = (g.abs() - r.abs()).abs() / h;
-                    (r.abs() > h, (g > 0.0) == (r > 0.0), if r.abs() <= 3.0 * h { err } else { 0.0 }, if r.abs() > 3.0 * h { err } else { 0.0 })
+                    (
+                        r.abs() > h,
+                        (g > 0.0) == (r > 0.0),
+                        if r.abs() <= 3.0 * h { err } else { 0.0 },
+                        if r.abs() > 3.0 * h { err } else { 0.0 },
+                    )
                 })
                 .collect();
             let counted = stats.iter().filter(|s| s.0).count().max(1);
@@ -51,6 +65,13 @@ fn main() {
             worst = (worst.0.min(agree), worst.1.max(near), worst.2.max(far));
             n += 1;
         }
-        println!("{:<12} {:>6} {:>12.3} {:>14.5} {:>14.3}", dataset, n, worst.0 * 100.0, worst.1, worst.2);
+        println!(
+            "{:<12} {:>6} {:>12.3} {:>14.5} {:>14.3}",
+            dataset,
+            n,
+            worst.0 * 100.0,
+            worst.1,
+            worst.2
+        );
     }
 }

@@ -27,7 +27,11 @@ fn main() {
     let _ = std::fs::remove_file(&db);
     {
         let store = Store::create(&db).unwrap();
-        let opts = import::ImportOptions { layout: Layout::Flat, discover: Default::default(), replace: false };
+        let opts = import::ImportOptions {
+            layout: Layout::Flat,
+            discover: Default::default(),
+            replace: false,
+        };
         let meshes = root.join("fixtures/meshes");
         import::run(&store, &[meshes], &opts, &Quiet).unwrap();
         let b = build::BuildOptions { stages: vec![build::Stage::Sdf], ..Default::default() };
@@ -74,7 +78,9 @@ fn main() {
         state ^= state << 17;
         (state >> 11) as f64 / (1u64 << 53) as f64
     };
-    let points: Vec<Point3> = (0..1_000_000).map(|_| Point3::new(o[0] + span * rnd(), o[1] + span * rnd(), o[2] + span * rnd())).collect();
+    let points: Vec<Point3> = (0..1_000_000)
+        .map(|_| Point3::new(o[0] + span * rnd(), o[1] + span * rnd(), o[2] + span * rnd()))
+        .collect();
     let mut rates = Vec::new();
     for _ in 0..5 {
         let t0 = Instant::now();
@@ -86,19 +92,38 @@ fn main() {
     }
     println!("grid {dim}^3 ({} objects), bytes per grid {}", keys.len(), g.len_bytes());
     let open = median(opens);
-    println!("open one grid from the database (read txn + lookup + validate + view): {:.2} us median", open * 1e6);
-    println!("value+gradient through the archived view, 1 thread: {:.1} M queries/s median", median(rates) / 1e6);
+    println!(
+        "open one grid from the database (read txn + lookup + validate + view): {:.2} us median",
+        open * 1e6
+    );
+    println!(
+        "value+gradient through the archived view, 1 thread: {:.1} M queries/s median",
+        median(rates) / 1e6
+    );
 
-    let peers = std::env::var("DEXNET_PEERS").unwrap_or_else(|_| format!("{}/peers", std::env::var("HOME").unwrap_or_default()));
+    let peers = std::env::var("DEXNET_PEERS")
+        .unwrap_or_else(|_| format!("{}/peers", std::env::var("HOME").unwrap_or_default()));
     let py = format!("{peers}/.venv/bin/python");
-    match Command::new(&py).arg(format!("{peers}/h5_peer.py")).arg("--out").arg(dir.join("peer.hdf5")).output() {
+    match Command::new(&py)
+        .arg(format!("{peers}/h5_peer.py"))
+        .arg("--out")
+        .arg(dir.join("peer.hdf5"))
+        .output()
+    {
         Ok(out) if out.status.success() => {
             let line = String::from_utf8_lossy(&out.stdout);
             let doc: serde_json::Value = serde_json::from_str(line.trim()).unwrap_or_default();
-            let per_read = doc["read_sdf_seconds"].as_f64().unwrap_or(f64::NAN) / doc["reads"].as_f64().unwrap_or(1000.0);
-            println!("h5py peer: one 32^3 SDF read {:.1} us; dexnet opens a {dim}^3 grid {:.0}x faster", per_read * 1e6, per_read / open);
+            let per_read = doc["read_sdf_seconds"].as_f64().unwrap_or(f64::NAN)
+                / doc["reads"].as_f64().unwrap_or(1000.0);
+            println!(
+                "h5py peer: one 32^3 SDF read {:.1} us; dexnet opens a {dim}^3 grid {:.0}x faster",
+                per_read * 1e6,
+                per_read / open
+            );
         }
-        _ => println!("h5py peer not run ({py} missing: cp -r ../shared/peers ~/peers && ~/peers/setup.sh)"),
+        _ => println!(
+            "h5py peer not run ({py} missing: cp -r ../shared/peers ~/peers && ~/peers/setup.sh)"
+        ),
     }
     std::hint::black_box(sink);
     let _ = std::fs::remove_dir_all(&dir);

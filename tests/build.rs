@@ -51,7 +51,12 @@ fn records_are_identical_for_any_thread_count() {
     assert_eq!(digest(&one), digest(&two));
     // Another seed gives other grasps; other parameters recompute only what depends on them.
     let other = build(&two, &["--seed", "7"]);
-    let computed: Vec<u64> = other["stages"].as_array().unwrap().iter().map(|s| s["computed"].as_u64().unwrap()).collect();
+    let computed: Vec<u64> = other["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["computed"].as_u64().unwrap())
+        .collect();
     // sdf, grasps, quality, features, embedding, index: the views do not depend on the seed.
     assert_eq!(computed, [0, 13, 13, 13, 0, 0], "{other}");
     assert_ne!(digest(&one), digest(&two));
@@ -90,7 +95,10 @@ fn contacts_lie_on_the_surface_and_labels_make_sense() {
     let db = imported(dir.path(), "d.redb");
     build(&db, &[]);
     let show = json(&run_dexnet(&db, &["show", "meshes/box_04x06x10", "--json", "--top", "40"]));
-    assert_eq!(show["stages"], serde_json::json!(["mesh", "sdf", "grasps", "quality", "features", "embedding", "index"]));
+    assert_eq!(
+        show["stages"],
+        serde_json::json!(["mesh", "sdf", "grasps", "quality", "features", "embedding", "index"])
+    );
     assert_eq!(show["num_grasps"], 40, "{show}");
     let grasps = show["grasps"].as_array().unwrap();
     let pfs: Vec<f64> = grasps.iter().map(|g| g["pf"].as_f64().unwrap()).collect();
@@ -112,7 +120,11 @@ fn contacts_lie_on_the_surface_and_labels_make_sense() {
         for (g, l) in set.grasps.iter().zip(&q.labels) {
             for c in g.contacts {
                 let d = view.value(&Point3::from(c));
-                assert!(d.abs() < 0.01 * h, "{}: contact {c:?} is {d} m off the surface (voxel {h})", o.key);
+                assert!(
+                    d.abs() < 0.01 * h,
+                    "{}: contact {c:?} is {d} m off the surface (voxel {h})",
+                    o.key
+                );
             }
             let axis = nalgebra::Vector3::from(g.axis);
             assert!((axis.norm() - 1.0).abs() < 1e-9);
@@ -132,7 +144,10 @@ fn standalone_sdf_files_open_in_numpy_with_the_right_values() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("sphere.npy");
     let mesh = fixtures().join("meshes/sphere_r04.off");
-    let o = run_dexnet(&dir.path().join("unused.redb"), &["sdf", mesh.to_str().unwrap(), "--dim", "40", "--out", out.to_str().unwrap(), "--json"]);
+    let o = run_dexnet(
+        &dir.path().join("unused.redb"),
+        &["sdf", mesh.to_str().unwrap(), "--dim", "40", "--out", out.to_str().unwrap(), "--json"],
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     let meta = json(&o);
     // numpy reads the grid; compare with the analytic sphere (radius 0.04, centred at 0) within
@@ -159,14 +174,20 @@ fn standalone_sdf_files_open_in_numpy_with_the_right_values() {
     assert!(doc["inside"].as_u64().unwrap() > 1000, "{doc}");
     // SDFGen's text format: dims, origin, voxel size, then the values.
     let sdf_out = dir.path().join("sphere.sdf");
-    let o = run_dexnet(&dir.path().join("unused.redb"), &["sdf", mesh.to_str().unwrap(), "--dim", "20", "--out", sdf_out.to_str().unwrap()]);
+    let o = run_dexnet(
+        &dir.path().join("unused.redb"),
+        &["sdf", mesh.to_str().unwrap(), "--dim", "20", "--out", sdf_out.to_str().unwrap()],
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     let text = std::fs::read_to_string(&sdf_out).unwrap();
     let mut lines = text.lines();
     assert_eq!(lines.next(), Some("20 20 20"));
     assert_eq!(lines.count(), 2 + 20 * 20 * 20);
     // Refuses to overwrite without --force.
-    let o = run_dexnet(&dir.path().join("unused.redb"), &["sdf", mesh.to_str().unwrap(), "--out", sdf_out.to_str().unwrap()]);
+    let o = run_dexnet(
+        &dir.path().join("unused.redb"),
+        &["sdf", mesh.to_str().unwrap(), "--out", sdf_out.to_str().unwrap()],
+    );
     assert_eq!(o.status.code(), Some(1));
     assert!(stderr(&o).contains("--force"), "{}", stderr(&o));
 }

@@ -34,9 +34,14 @@ fn export(db: &Path, format: &str, out: &Path, extra: &[&str]) {
 }
 
 fn read_with_python(args: &[String]) -> Value {
-    let py = python_with(&["numpy", "pandas", "h5py"])
-        .expect("no python3 with numpy, pandas and h5py: run tools/setup.sh (or set DEXNET_PYTHON)");
-    let o = std::process::Command::new(py).arg(root().join("tools/check_exports.py")).args(args).output().unwrap();
+    let py = python_with(&["numpy", "pandas", "h5py"]).expect(
+        "no python3 with numpy, pandas and h5py: run tools/setup.sh (or set DEXNET_PYTHON)",
+    );
+    let o = std::process::Command::new(py)
+        .arg(root().join("tools/check_exports.py"))
+        .args(args)
+        .output()
+        .unwrap();
     assert!(o.status.success(), "check_exports.py: {}", String::from_utf8_lossy(&o.stderr));
     serde_json::from_slice(&o.stdout).unwrap()
 }
@@ -55,14 +60,23 @@ fn every_format_reads_back_in_its_users_reader() {
     let db = dataset(dir.path());
     let out = dir.path().join("out");
     std::fs::create_dir(&out).unwrap();
-    let (csv, npz, acr, gn, mesh) = (out.join("g.csv"), out.join("g.npz"), out.join("acronym"), out.join("graspnet"), out.join("meshes"));
+    let (csv, npz, acr, gn, mesh) = (
+        out.join("g.csv"),
+        out.join("g.npz"),
+        out.join("acronym"),
+        out.join("graspnet"),
+        out.join("meshes"),
+    );
     export(&db, "csv", &csv, &[]);
     export(&db, "npz", &npz, &["--sdf"]);
     export(&db, "acronym", &acr, &[]);
     export(&db, "graspnet", &gn, &[]);
     export(&db, "mesh", &mesh, &[]);
     // Nothing half-written is left beside the outputs.
-    let names: Vec<String> = std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    let names: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
     assert!(names.iter().all(|n| !n.contains("partial")), "{names:?}");
     // An existing output is refused without --force.
     let o = run_dexnet(&db, &["export", "--format", "csv", "--out", csv.to_str().unwrap()]);
@@ -71,7 +85,16 @@ fn every_format_reads_back_in_its_users_reader() {
 
     let s = |p: &Path| p.to_str().unwrap().to_string();
     let doc = read_with_python(&[
-        "--csv".into(), s(&csv), "--npz".into(), s(&npz), "--acronym".into(), s(&acr), "--graspnet".into(), s(&gn), "--mesh".into(), s(&mesh),
+        "--csv".into(),
+        s(&csv),
+        "--npz".into(),
+        s(&npz),
+        "--acronym".into(),
+        s(&acr),
+        "--graspnet".into(),
+        s(&gn),
+        "--mesh".into(),
+        s(&mesh),
     ]);
 
     // What dexnet itself reports, per object and grasp id.
@@ -98,8 +121,14 @@ fn every_format_reads_back_in_its_users_reader() {
     for r in rows {
         let t = &truth[&(r["key"].as_str().unwrap().to_string(), r["grasp_id"].as_u64().unwrap())];
         for (i, axis) in ["x", "y", "z"].iter().enumerate() {
-            assert!(close(r[format!("center_{axis}")].as_f64().unwrap(), t["center"][i].as_f64().unwrap()));
-            assert!(close(r[format!("axis_{axis}")].as_f64().unwrap(), t["axis"][i].as_f64().unwrap()));
+            assert!(close(
+                r[format!("center_{axis}")].as_f64().unwrap(),
+                t["center"][i].as_f64().unwrap()
+            ));
+            assert!(close(
+                r[format!("axis_{axis}")].as_f64().unwrap(),
+                t["axis"][i].as_f64().unwrap()
+            ));
         }
         assert!(close(r["width"].as_f64().unwrap(), t["width"].as_f64().unwrap()));
         assert!(close(r["pf"].as_f64().unwrap(), t["pf"].as_f64().unwrap()));
@@ -118,7 +147,10 @@ fn every_format_reads_back_in_its_users_reader() {
     let pf = n["pf"]["data"].as_array().unwrap();
     for ((id, oi), p) in ids.iter().zip(objs).zip(pf) {
         let key = n["keys"]["data"][oi.as_u64().unwrap() as usize].as_str().unwrap().to_string();
-        assert!(close(p.as_f64().unwrap(), truth[&(key, id.as_u64().unwrap())]["pf"].as_f64().unwrap()));
+        assert!(close(
+            p.as_f64().unwrap(),
+            truth[&(key, id.as_u64().unwrap())]["pf"].as_f64().unwrap()
+        ));
     }
 
     // ACRONYM through h5py, as acronym_tools loads it: proper rigid transforms whose closing axis
@@ -135,7 +167,11 @@ fn every_format_reads_back_in_its_users_reader() {
         assert_eq!(grasps.len(), truth.range((key.clone(), 0)..(key.clone(), u64::MAX)).count());
         for (i, g) in grasps.iter().enumerate() {
             let t = &truth[&(key.clone(), i as u64)];
-            assert!((g["det"].as_f64().unwrap() - 1.0).abs() < 1e-9 && g["orthonormal_error"].as_f64().unwrap() < 1e-9, "{g}");
+            assert!(
+                (g["det"].as_f64().unwrap() - 1.0).abs() < 1e-9
+                    && g["orthonormal_error"].as_f64().unwrap() < 1e-9,
+                "{g}"
+            );
             let (closing, axis) = (vec3(&g["closing"]), vec3(&t["axis"]));
             assert!((0..3).all(|k| (closing[k] - axis[k]).abs() < 1e-9), "{g} vs {t}");
             let (tip, center) = (vec3(&g["fingertip_center"]), vec3(&t["center"]));
@@ -152,13 +188,18 @@ fn every_format_reads_back_in_its_users_reader() {
         let key = entry["key"].as_str().unwrap().to_string();
         let arr = &g["arrays"][entry["file"].as_str().unwrap()];
         assert_eq!(arr["shape"][1], 17);
-        let data: Vec<f64> = arr["data"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        let data: Vec<f64> =
+            arr["data"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
         for (i, row) in data.chunks(17).enumerate() {
             let t = &truth[&(key.clone(), i as u64)];
             assert!(close(row[0], t["pf"].as_f64().unwrap()));
             let axis = vec3(&t["axis"]);
             // rotation is row-major in row[4..13]; column 1 is (row[5], row[8], row[11]).
-            assert!((row[5] - axis[0]).abs() < 1e-9 && (row[8] - axis[1]).abs() < 1e-9 && (row[11] - axis[2]).abs() < 1e-9);
+            assert!(
+                (row[5] - axis[0]).abs() < 1e-9
+                    && (row[8] - axis[1]).abs() < 1e-9
+                    && (row[11] - axis[2]).abs() < 1e-9
+            );
             let c = vec3(&t["center"]);
             assert!((0..3).all(|k| (row[13 + k] - c[k]).abs() < 1e-12));
         }
@@ -172,7 +213,11 @@ fn every_format_reads_back_in_its_users_reader() {
         let faces = m["faces"].as_array().map(|f| f.len() / 3);
         let vertices = m["vertices"].as_array().map(|v| v.len() / 3);
         assert_eq!(faces as Option<usize>, show["faces"].as_u64().map(|n| n as usize), "{file}");
-        assert_eq!(vertices as Option<usize>, show["vertices"].as_u64().map(|n| n as usize), "{file}");
+        assert_eq!(
+            vertices as Option<usize>,
+            show["vertices"].as_u64().map(|n| n as usize),
+            "{file}"
+        );
     }
 }
 
@@ -189,7 +234,10 @@ fn tree_bytes(p: &Path) -> BTreeMap<String, Vec<u8>> {
             if e.is_dir() {
                 stack.push(e);
             } else {
-                out.insert(e.strip_prefix(p).unwrap().display().to_string(), std::fs::read(&e).unwrap());
+                out.insert(
+                    e.strip_prefix(p).unwrap().display().to_string(),
+                    std::fs::read(&e).unwrap(),
+                );
             }
         }
     }
@@ -201,7 +249,13 @@ fn a_release_exports_the_same_bytes_after_growth_rebuilds_and_removals() {
     let dir = tempfile::tempdir().unwrap();
     let db = dataset(dir.path());
     assert!(run_dexnet(&db, &["release", "create", "r1", "--with-sdf"]).status.success());
-    let formats = [("csv", "r.csv", &[][..]), ("npz", "r.npz", &["--sdf"][..]), ("acronym", "acr", &[][..]), ("graspnet", "gn", &[][..]), ("mesh", "m", &[][..])];
+    let formats = [
+        ("csv", "r.csv", &[][..]),
+        ("npz", "r.npz", &["--sdf"][..]),
+        ("acronym", "acr", &[][..]),
+        ("graspnet", "gn", &[][..]),
+        ("mesh", "m", &[][..]),
+    ];
     let snapshot = |tag: &str| -> Vec<BTreeMap<String, Vec<u8>>> {
         formats
             .iter()
@@ -216,8 +270,16 @@ fn a_release_exports_the_same_bytes_after_growth_rebuilds_and_removals() {
     };
     let before = snapshot("before");
     // The live export differs from nothing yet; now change the dataset three ways.
-    assert!(run_dexnet(&db, &["import", fixtures().join("meshes/torus_R04_r01.ply").to_str().unwrap()]).status.success());
-    assert!(run_dexnet(&db, &["build", "--grasps", "10", "--samples", "20", "--sdf-dim", "32"]).status.success());
+    assert!(
+        run_dexnet(&db, &["import", fixtures().join("meshes/torus_R04_r01.ply").to_str().unwrap()])
+            .status
+            .success()
+    );
+    assert!(
+        run_dexnet(&db, &["build", "--grasps", "10", "--samples", "20", "--sdf-dim", "32"])
+            .status
+            .success()
+    );
     assert!(run_dexnet(&db, &["rm", "shapes/mug_r04_h10"]).status.success());
     let after = snapshot("after");
     for ((f, _, _), (b, a)) in formats.iter().zip(before.iter().zip(&after)) {

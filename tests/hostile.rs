@@ -22,7 +22,10 @@ fn assert_clean_failure_or_success(db: &Path, args: &[&str], what: &str) {
         }
         Some(1) => {
             assert_eq!(err.lines().count(), 1, "{what}: `dexnet {}`: {err}", args.join(" "));
-            assert!(err.contains(db.file_name().unwrap().to_str().unwrap()) || err.contains("object"), "{what}: {err}");
+            assert!(
+                err.contains(db.file_name().unwrap().to_str().unwrap()) || err.contains("object"),
+                "{what}: {err}"
+            );
         }
         other => panic!("{what}: `dexnet {}` exited with {other:?}: {err}", args.join(" ")),
     }
@@ -66,9 +69,15 @@ fn damaged_database_files_never_crash_a_command() {
         variants.push((format!("{flips} flipped bytes (trial {trial})"), b));
     }
     for frac in [0.0, 0.01, 0.3, 0.6, 0.99] {
-        variants.push((format!("truncated to {frac}"), good[..(good.len() as f64 * frac) as usize].to_vec()));
+        variants.push((
+            format!("truncated to {frac}"),
+            good[..(good.len() as f64 * frac) as usize].to_vec(),
+        ));
     }
-    variants.push(("a mesh file in its place".into(), std::fs::read(fixtures().join("formats/cube.obj")).unwrap()));
+    variants.push((
+        "a mesh file in its place".into(),
+        std::fs::read(fixtures().join("formats/cube.obj")).unwrap(),
+    ));
     variants.push(("zeros".into(), vec![0; good.len()]));
     for (what, bytes) in &variants {
         std::fs::write(&db, bytes).unwrap();
@@ -78,7 +87,11 @@ fn damaged_database_files_never_crash_a_command() {
         // Writers too: whatever they do, they must not crash, and the file must stay openable
         // by check afterwards (or be reported as damaged by it).
         std::fs::write(&db, bytes).unwrap();
-        assert_clean_failure_or_success(&db, &["build", "--sdf-dim", "24", "--grasps", "3", "--samples", "5"], what);
+        assert_clean_failure_or_success(
+            &db,
+            &["build", "--sdf-dim", "24", "--grasps", "3", "--samples", "5"],
+            what,
+        );
         assert_clean_failure_or_success(&db, &["check"], what);
     }
 }
@@ -104,23 +117,34 @@ fn fuzz_crashes_stay_fixed() {
             let what = format!("{name}/{}", input.file_name().unwrap().to_string_lossy());
             match name.as_str() {
                 "parse_obj" | "parse_off" | "parse_ply" | "parse_stl" => {
-                    let format = Format::from_path(Path::new(&format!("x.{}", &name[6..]))).unwrap();
+                    let format =
+                        Format::from_path(Path::new(&format!("x.{}", &name[6..]))).unwrap();
                     if let Ok(mesh) = parse(&data, format) {
                         let n = mesh.vertices.len();
                         assert!(mesh.faces.iter().flatten().all(|&i| (i as usize) < n), "{what}");
-                        assert!(mesh.vertices.iter().all(|v| finite(v.coords.as_slice())), "{what}");
+                        assert!(
+                            mesh.vertices.iter().all(|v| finite(v.coords.as_slice())),
+                            "{what}"
+                        );
                     }
                 }
                 "preprocess" => {
                     // As fuzz_targets/preprocess.rs: the first byte picks format and `scanned`.
                     let (&sel, bytes) = data.split_first().unwrap();
-                    let format = [Format::Obj, Format::Off, Format::Ply, Format::Stl][usize::from(sel & 3)];
+                    let format =
+                        [Format::Obj, Format::Off, Format::Ply, Format::Stl][usize::from(sel & 3)];
                     let Ok(mesh) = parse(bytes, format) else { continue };
                     let Ok(can) = canonicalize(&mesh, sel & 4 != 0) else { continue };
-                    assert!(can.mesh.vertices.iter().all(|p| finite(p.coords.as_slice())), "{what}");
+                    assert!(
+                        can.mesh.vertices.iter().all(|p| finite(p.coords.as_slice())),
+                        "{what}"
+                    );
                     assert!(can.scale.is_finite() && can.scale > 0.0, "{what}");
                     match compute(&can.mesh, &SdfParams { dim: 12, padding: 2 }) {
-                        Ok(grid) => assert!(grid.values.iter().all(|v| v.is_finite()), "{what}: non-finite sdf value"),
+                        Ok(grid) => assert!(
+                            grid.values.iter().all(|v| v.is_finite()),
+                            "{what}: non-finite sdf value"
+                        ),
                         Err(e) => assert!(!e.to_string().is_empty()),
                     }
                 }

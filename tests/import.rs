@@ -33,7 +33,13 @@ fn every_shared_mesh_imports_with_auto_layout() {
     }
     // The counts the shared folder's README gives for each source.
     let expected: BTreeMap<String, usize> = [
-        ("adversarial", 10), ("kit", 97), ("modelnet", 4), ("psb", 177), ("pybullet", 22), ("robosuite", 6), ("ycb", 7),
+        ("adversarial", 10),
+        ("kit", 97),
+        ("modelnet", 4),
+        ("psb", 177),
+        ("pybullet", 22),
+        ("robosuite", 6),
+        ("ycb", 7),
     ]
     .into_iter()
     .map(|(k, v)| (k.to_string(), v))
@@ -41,15 +47,19 @@ fn every_shared_mesh_imports_with_auto_layout() {
     assert_eq!(per_dataset, expected);
 
     // PSB objects carry their class from classification.cla; ModelNet its class and split.
-    let by_key: BTreeMap<&str, &serde_json::Value> = objects.iter().map(|o| (o["key"].as_str().unwrap(), o)).collect();
-    let psb_uncategorised = objects.iter().filter(|o| o["dataset"] == "psb" && o["category"].is_null()).count();
+    let by_key: BTreeMap<&str, &serde_json::Value> =
+        objects.iter().map(|o| (o["key"].as_str().unwrap(), o)).collect();
+    let psb_uncategorised =
+        objects.iter().filter(|o| o["dataset"] == "psb" && o["category"].is_null()).count();
     assert_eq!(psb_uncategorised, 0);
     assert_eq!(by_key["modelnet/bathtub_0001"]["category"], "bathtub");
     let show = json(&run_dexnet(&db, &["show", "modelnet/bathtub_0001", "--json"]));
     assert_eq!(show["split"], "train");
     // Synthetic meshes are rescaled so the smallest side fits the gripper (0.8 of its width).
     let e: Vec<f64> = (0..3)
-        .map(|i| show["bbox"]["max"][i].as_f64().unwrap() - show["bbox"]["min"][i].as_f64().unwrap())
+        .map(|i| {
+            show["bbox"]["max"][i].as_f64().unwrap() - show["bbox"]["min"][i].as_f64().unwrap()
+        })
         .collect();
     assert!((e[2] - 0.08).abs() < 1e-9 && e[0] >= e[1] && e[1] >= e[2], "{e:?}");
     // Scans keep their metric scale.
@@ -102,7 +112,8 @@ fn broken_files_are_reported_and_good_ones_imported() {
     let mixed = dir.path().join("mixed");
     std::fs::create_dir(&mixed).unwrap();
     std::fs::copy(fixtures().join("formats/cube.obj"), mixed.join("good_cube.obj")).unwrap();
-    std::fs::copy(fixtures().join("formats/cube_bin.stl"), mixed.join("good_cube_stl.stl")).unwrap();
+    std::fs::copy(fixtures().join("formats/cube_bin.stl"), mixed.join("good_cube_stl.stl"))
+        .unwrap();
     let cube_off = std::fs::read(fixtures().join("formats/cube.off")).unwrap();
     let bad: Vec<(&str, Vec<u8>)> = vec![
         ("empty.obj", vec![]),
@@ -128,7 +139,11 @@ fn broken_files_are_reported_and_good_ones_imported() {
 
     let start = std::time::Instant::now();
     let o = run_dexnet(&db, &["import", mixed.to_str().unwrap(), "--json"]);
-    assert!(start.elapsed().as_secs() < 60, "import of a small broken folder took {:?}", start.elapsed());
+    assert!(
+        start.elapsed().as_secs() < 60,
+        "import of a small broken folder took {:?}",
+        start.elapsed()
+    );
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     let doc = json(&o);
     let failed: BTreeMap<String, String> = doc["failed"]
@@ -137,7 +152,10 @@ fn broken_files_are_reported_and_good_ones_imported() {
         .iter()
         .map(|f| {
             let p = f["path"].as_str().unwrap();
-            (Path::new(p).file_name().unwrap().to_string_lossy().into_owned(), f["error"].as_str().unwrap().to_string())
+            (
+                Path::new(p).file_name().unwrap().to_string_lossy().into_owned(),
+                f["error"].as_str().unwrap().to_string(),
+            )
         })
         .collect();
     let mut expected: Vec<&str> = bad.iter().map(|(n, _)| *n).collect();
@@ -152,7 +170,13 @@ fn broken_files_are_reported_and_good_ones_imported() {
     }
     assert!(failed["degenerate.obj"].contains("degenerate"), "{}", failed["degenerate.obj"]);
     assert!(failed["folder.obj"].contains("directory"), "{}", failed["folder.obj"]);
-    assert!(failed["fourd.off"].contains("4OFF") || failed["fourd.off"].to_lowercase().contains("4-d") || failed["fourd.off"].to_lowercase().contains("dimension"), "{}", failed["fourd.off"]);
+    assert!(
+        failed["fourd.off"].contains("4OFF")
+            || failed["fourd.off"].to_lowercase().contains("4-d")
+            || failed["fourd.off"].to_lowercase().contains("dimension"),
+        "{}",
+        failed["fourd.off"]
+    );
     let good = 2 + locked_readable as u64;
     assert_eq!(doc["imported"], good);
 
@@ -163,7 +187,11 @@ fn broken_files_are_reported_and_good_ones_imported() {
     assert_eq!(o.status.code(), Some(1));
     let err = stderr(&o);
     for name in failed.keys() {
-        assert_eq!(err.lines().filter(|l| l.contains(name.as_str())).count(), 1, "{name} in:\n{err}");
+        assert_eq!(
+            err.lines().filter(|l| l.contains(name.as_str())).count(),
+            1,
+            "{name} in:\n{err}"
+        );
     }
     assert!(stdout(&o).contains(&format!("imported {good}")), "{}", stdout(&o));
     let check = run_dexnet(&db, &["check", "--json"]);

@@ -36,10 +36,26 @@ fn plans_rank_by_lower_confidence_bound_and_change_nothing() {
     let db = built(dir.path());
     let before = digest(&db);
     for policy in ["dexnet", "thompson", "uniform"] {
-        let o = run_dexnet(&db, &["plan", "meshes/box_04x06x10", "--policy", policy, "--iterations", "300", "--top", "30", "--json"]);
+        let o = run_dexnet(
+            &db,
+            &[
+                "plan",
+                "meshes/box_04x06x10",
+                "--policy",
+                policy,
+                "--iterations",
+                "300",
+                "--top",
+                "30",
+                "--json",
+            ],
+        );
         assert!(o.status.success(), "{}", stderr(&o));
         let doc = json(&o);
-        assert_eq!((doc["object"].as_str(), doc["policy"].as_str(), doc["iterations"].as_u64()), (Some("meshes/box_04x06x10"), Some(policy), Some(300)));
+        assert_eq!(
+            (doc["object"].as_str(), doc["policy"].as_str(), doc["iterations"].as_u64()),
+            (Some("meshes/box_04x06x10"), Some(policy), Some(300))
+        );
         let grasps = doc["grasps"].as_array().unwrap();
         assert_eq!(grasps.len(), 30, "{doc}");
         let lcb: Vec<f64> = grasps.iter().map(|g| g["lcb"].as_f64().unwrap()).collect();
@@ -53,36 +69,89 @@ fn plans_rank_by_lower_confidence_bound_and_change_nothing() {
         }
         if policy == "dexnet" {
             assert_eq!(doc["neighbors"].as_array().unwrap().len(), 10, "{doc}");
-            assert!(doc["neighbors"].as_array().unwrap().iter().all(|n| n["key"] != "meshes/box_04x06x10"));
+            assert!(
+                doc["neighbors"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .all(|n| n["key"] != "meshes/box_04x06x10")
+            );
         }
     }
     // The planner's best arm is a good grasp: its stored P_F is well above the median.
-    let doc = json(&run_dexnet(&db, &["plan", "meshes/box_04x06x10", "--iterations", "2000", "--json"]));
+    let doc =
+        json(&run_dexnet(&db, &["plan", "meshes/box_04x06x10", "--iterations", "2000", "--json"]));
     let best = doc["grasps"][0]["stored_pf"].as_f64().unwrap();
     let show = json(&run_dexnet(&db, &["show", "meshes/box_04x06x10", "--json", "--top", "30"]));
-    let mut pfs: Vec<f64> = show["grasps"].as_array().unwrap().iter().map(|g| g["pf"].as_f64().unwrap()).collect();
+    let mut pfs: Vec<f64> =
+        show["grasps"].as_array().unwrap().iter().map(|g| g["pf"].as_f64().unwrap()).collect();
     pfs.sort_by(f64::total_cmp);
     assert!(best >= pfs[pfs.len() / 2], "best arm P_F {best} is below the median {:?}", pfs);
     // A file from outside, planned without priors: candidates sampled in memory.
     let mug = fixtures().join("meshes/mug_r04_h10.obj");
-    let o = run_dexnet(&db, &["plan", "--mesh", mug.to_str().unwrap(), "--policy", "thompson", "--iterations", "100", "--grasps", "20", "--json"]);
+    let o = run_dexnet(
+        &db,
+        &[
+            "plan",
+            "--mesh",
+            mug.to_str().unwrap(),
+            "--policy",
+            "thompson",
+            "--iterations",
+            "100",
+            "--grasps",
+            "20",
+            "--json",
+        ],
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(json(&o)["candidates"], 20);
-    let o = run_dexnet(&db, &["plan", "--mesh", mug.to_str().unwrap(), "--iterations", "100", "--grasps", "20", "--json"]);
+    let o = run_dexnet(
+        &db,
+        &[
+            "plan",
+            "--mesh",
+            mug.to_str().unwrap(),
+            "--iterations",
+            "100",
+            "--grasps",
+            "20",
+            "--json",
+        ],
+    );
     assert!(o.status.success(), "{}", stderr(&o));
-    assert_eq!(json(&o)["neighbors"][0]["key"], "meshes/mug_r04_h10", "the stored mug is the file's nearest object");
+    assert_eq!(
+        json(&o)["neighbors"][0]["key"],
+        "meshes/mug_r04_h10",
+        "the stored mug is the file's nearest object"
+    );
     assert_eq!(digest(&db), before, "plan changed the database");
     // Bad input: one sentence, exit 1.
     let o = run_dexnet(&db, &["plan", "meshes/box_04x06x10", "--policy", "ucb"]);
     assert_eq!(o.status.code(), Some(1));
-    assert!(stderr(&o).contains("unknown policy \"ucb\"; use uniform, thompson or dexnet"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("unknown policy \"ucb\"; use uniform, thompson or dexnet"),
+        "{}",
+        stderr(&o)
+    );
     let o = run_dexnet(&db, &["plan", "no/such"]);
     assert_eq!(o.status.code(), Some(1));
     assert!(stderr(&o).contains("no object \"no/such\""), "{}", stderr(&o));
 
     // A picture of the object with its best grasps.
     let png = dir.path().join("box.png");
-    let o = run_dexnet(&db, &["render", "meshes/box_04x06x10", "--out", png.to_str().unwrap(), "--grasps", "5", "--json"]);
+    let o = run_dexnet(
+        &db,
+        &[
+            "render",
+            "meshes/box_04x06x10",
+            "--out",
+            png.to_str().unwrap(),
+            "--grasps",
+            "5",
+            "--json",
+        ],
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(json(&o)["grasps"].as_array().unwrap().len(), 5);
     assert_eq!(png_size(&png), (800, 600));
@@ -98,8 +167,24 @@ fn experiment_writes_its_tables_and_plots_the_same_for_any_thread_count() {
     let run = |out: &Path, jobs: &str| {
         let o = run_dexnet(
             &db,
-            &["experiment", "--test", "3", "--validation", "3", "--trials", "3", "--iterations", "60", "--neighbors", "4",
-              "--jobs", jobs, "--out", out.to_str().unwrap(), "--json"],
+            &[
+                "experiment",
+                "--test",
+                "3",
+                "--validation",
+                "3",
+                "--trials",
+                "3",
+                "--iterations",
+                "60",
+                "--neighbors",
+                "4",
+                "--jobs",
+                jobs,
+                "--out",
+                out.to_str().unwrap(),
+                "--json",
+            ],
         );
         assert!(o.status.success(), "{}", stderr(&o));
         json(&o)
@@ -108,7 +193,11 @@ fn experiment_writes_its_tables_and_plots_the_same_for_any_thread_count() {
     let doc = run(&a, "1");
     run(&b, "2");
     let csv_a = std::fs::read_to_string(a.join("convergence.csv")).unwrap();
-    assert_eq!(csv_a, std::fs::read_to_string(b.join("convergence.csv")).unwrap(), "results depend on --jobs");
+    assert_eq!(
+        csv_a,
+        std::fs::read_to_string(b.join("convergence.csv")).unwrap(),
+        "results depend on --jobs"
+    );
     let lines: Vec<&str> = csv_a.lines().collect();
     assert_eq!(lines[0], "iteration,policy,mean_normalized_pf,std_error");
     assert_eq!(lines.len(), 1 + 3 * 60);
@@ -120,15 +209,20 @@ fn experiment_writes_its_tables_and_plots_the_same_for_any_thread_count() {
     assert_eq!(doc["test_objects"], 3, "{doc}");
     assert_eq!(doc["bandwidths"]["fitted"], true, "{doc}");
     // The fitted bandwidths were stored and are now the plan's default.
-    let plan = json(&run_dexnet(&db, &["plan", "meshes/box_04x06x10", "--iterations", "10", "--json"]));
-    assert_eq!(plan["bandwidths"], serde_json::json!({
-        "grasp": doc["bandwidths"]["grasp"], "gradient": doc["bandwidths"]["gradient"], "shape": doc["bandwidths"]["shape"]}));
+    let plan =
+        json(&run_dexnet(&db, &["plan", "meshes/box_04x06x10", "--iterations", "10", "--json"]));
+    assert_eq!(
+        plan["bandwidths"],
+        serde_json::json!({
+        "grasp": doc["bandwidths"]["grasp"], "gradient": doc["bandwidths"]["gradient"], "shape": doc["bandwidths"]["shape"]})
+    );
     assert_eq!(png_size(&a.join("convergence.png")), (800, 500));
     let (w, h) = png_size(&a.join("objects.png"));
     assert!(w >= 3 * 320 && h >= 220, "objects.png: {w}x{h}");
     for f in ["convergence.svg", "objects.svg"] {
         let text = std::fs::read_to_string(a.join(f)).unwrap();
-        let xml = roxmltree::Document::parse(&text).unwrap_or_else(|e| panic!("{f} is not XML: {e}"));
+        let xml =
+            roxmltree::Document::parse(&text).unwrap_or_else(|e| panic!("{f} is not XML: {e}"));
         let names: Vec<&str> = xml.descendants().filter_map(|n| n.text()).collect();
         for p in ["uniform", "thompson", "dexnet"] {
             assert!(names.contains(&p), "{f} has no legend entry {p}");
@@ -138,9 +232,33 @@ fn experiment_writes_its_tables_and_plots_the_same_for_any_thread_count() {
     assert_eq!(objects.lines().count(), 1 + 3 * 3, "{objects}");
     let shown = doc["objects"][0]["key"].as_str().unwrap().to_string();
     let c = dir.path().join("c");
-    let o = run_dexnet(&db, &["experiment", "--test", "3", "--validation", "3", "--trials", "1", "--iterations", "10",
-        "--bandwidths", "0.1,10,1", "--show", &shown, "--out", c.to_str().unwrap()]);
+    let o = run_dexnet(
+        &db,
+        &[
+            "experiment",
+            "--test",
+            "3",
+            "--validation",
+            "3",
+            "--trials",
+            "1",
+            "--iterations",
+            "10",
+            "--bandwidths",
+            "0.1,10,1",
+            "--show",
+            &shown,
+            "--out",
+            c.to_str().unwrap(),
+        ],
+    );
     assert!(o.status.success(), "{}", stderr(&o));
-    let safe: String = shown.chars().map(|ch| if ch.is_ascii_alphanumeric() || ch == '-' || ch == '_' { ch } else { '_' }).collect();
-    assert!(c.join(format!("object-{safe}.png")).exists() && c.join(format!("object-{safe}.svg")).exists());
+    let safe: String = shown
+        .chars()
+        .map(|ch| if ch.is_ascii_alphanumeric() || ch == '-' || ch == '_' { ch } else { '_' })
+        .collect();
+    assert!(
+        c.join(format!("object-{safe}.png")).exists()
+            && c.join(format!("object-{safe}.svg")).exists()
+    );
 }

@@ -18,7 +18,8 @@ fn a_release_survives_growth_rebuilds_and_removals() {
     let mut b = vec!["build"];
     b.extend_from_slice(FAST);
     assert!(run_dexnet(&db, &b).status.success());
-    let created = json(&run_dexnet(&db, &["release", "create", "v1", "--note", "three shapes", "--json"]));
+    let created =
+        json(&run_dexnet(&db, &["release", "create", "v1", "--note", "three shapes", "--json"]));
     assert_eq!(created["objects"], 3);
     assert_eq!(created["grasps"].as_u64(), created["labelled_grasps"].as_u64());
     assert!(created["grasps"].as_u64().unwrap() > 0);
@@ -27,8 +28,16 @@ fn a_release_survives_growth_rebuilds_and_removals() {
     assert!(stderr(&o).contains("already exists"), "{}", stderr(&o));
 
     // Grow, rebuild with other parameters, remove an object.
-    assert!(run_dexnet(&db, &["import", fixtures().join("meshes/torus_R04_r01.ply").to_str().unwrap()]).status.success());
-    assert!(run_dexnet(&db, &["build", "--grasps", "10", "--samples", "20", "--sdf-dim", "32"]).status.success());
+    assert!(
+        run_dexnet(&db, &["import", fixtures().join("meshes/torus_R04_r01.ply").to_str().unwrap()])
+            .status
+            .success()
+    );
+    assert!(
+        run_dexnet(&db, &["build", "--grasps", "10", "--samples", "20", "--sdf-dim", "32"])
+            .status
+            .success()
+    );
     let o = run_dexnet(&db, &["rm", "boxes/sphere_r04", "--json"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let o = run_dexnet(&db, &["rm", "boxes/nope"]);

@@ -47,7 +47,12 @@ fn sample_object() -> v1::ObjectRecord {
 
 fn sample_mesh() -> v1::MeshRecord {
     v1::MeshRecord::from_mesh(&TriMesh::new(
-        vec![Point3::new(0.0, 0.0, 0.0), Point3::new(0.1, 0.0, 0.0), Point3::new(0.0, 0.1, 0.0), Point3::new(0.0, 0.0, 0.1)],
+        vec![
+            Point3::new(0.0, 0.0, 0.0),
+            Point3::new(0.1, 0.0, 0.0),
+            Point3::new(0.0, 0.1, 0.0),
+            Point3::new(0.0, 0.0, 0.1),
+        ],
         vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]],
     ))
 }
@@ -122,7 +127,13 @@ fn v1_records_keep_their_bytes() {
                 seed: 0,
                 algorithm: 1,
             },
-            labels: vec![v1::QualityRecord { successes: 400, samples: 500, pf: 0.8, epsilon: 0.012, closure: true }],
+            labels: vec![v1::QualityRecord {
+                successes: 400,
+                samples: 500,
+                pf: 0.8,
+                epsilon: 0.012,
+                closure: true,
+            }],
         }),
     };
     golden("grasps.bin", &records::to_bytes(&grasps));
@@ -149,7 +160,10 @@ fn search_records_keep_their_layout() {
         valid: vec![true, false],
     };
     golden("features.bin", &records::to_bytes(&features));
-    assert_eq!(records::from_bytes::<v1::FeatureSetRecord>(&records::to_bytes(&features)).unwrap(), features);
+    assert_eq!(
+        records::from_bytes::<v1::FeatureSetRecord>(&records::to_bytes(&features)).unwrap(),
+        features
+    );
     let embedding = v1::EmbeddingRecord {
         content_hash: [5; 32],
         model_id: "0123456789abcdef".into(),
@@ -160,7 +174,10 @@ fn search_records_keep_their_layout() {
         embedding: vec![-1.0, 2.0],
     };
     golden("embedding.bin", &records::to_bytes(&embedding));
-    assert_eq!(records::from_bytes::<v1::EmbeddingRecord>(&records::to_bytes(&embedding)).unwrap(), embedding);
+    assert_eq!(
+        records::from_bytes::<v1::EmbeddingRecord>(&records::to_bytes(&embedding)).unwrap(),
+        embedding
+    );
     let sim = v1::SimilarityIndexRecord {
         model_id: "0123456789abcdef".into(),
         model_name: "dexnet-mvcnn32-v1".into(),
@@ -171,7 +188,8 @@ fn search_records_keep_their_layout() {
         hnsw: vec![9; 5],
     };
     golden("similarity.bin", &records::to_bytes(&sim));
-    let model = v1::ModelRecord { id: "0123456789abcdef".into(), name: "mine".into(), onnx: vec![8, 0, 1] };
+    let model =
+        v1::ModelRecord { id: "0123456789abcdef".into(), name: "mine".into(), onnx: vec![8, 0, 1] };
     golden("model.bin", &records::to_bytes(&model));
 }
 
@@ -209,10 +227,17 @@ fn schema_doc_names_every_table_and_type() {
         ("blobs", "&[u8]"),
     ] {
         assert!(store::tables::ALL.contains(&table), "{table} is not in tables::ALL");
-        let row = doc.lines().find(|l| l.starts_with(&format!("| `{table}` |"))).unwrap_or_else(|| panic!("schema/v1.md has no row for table {table}"));
+        let row = doc
+            .lines()
+            .find(|l| l.starts_with(&format!("| `{table}` |")))
+            .unwrap_or_else(|| panic!("schema/v1.md has no row for table {table}"));
         assert!(row.contains(ty), "schema/v1.md row for {table} does not name {ty}: {row}");
     }
-    assert_eq!(store::tables::ALL.len(), 11, "a table was added: document it in schema/v1.md and extend this test");
+    assert_eq!(
+        store::tables::ALL.len(),
+        11,
+        "a table was added: document it in schema/v1.md and extend this test"
+    );
     assert!(doc.contains(&format!("`schema_version` | u32 LE; {}", store::SCHEMA_VERSION)));
 }
 
@@ -240,8 +265,10 @@ fn make_v1_db(path: &Path) {
         discover: Default::default(),
         replace: false,
     };
-    let paths = vec![fixtures().join("formats/cube.obj"), fixtures().join("formats/cube_ascii.ply")];
-    let rep = dexnet::pipeline::import::run(&store, &paths, &opts, &dexnet::pipeline::Quiet).unwrap();
+    let paths =
+        vec![fixtures().join("formats/cube.obj"), fixtures().join("formats/cube_ascii.ply")];
+    let rep =
+        dexnet::pipeline::import::run(&store, &paths, &opts, &dexnet::pipeline::Quiet).unwrap();
     assert_eq!(rep.failed, vec![]);
     // Every table gets records, cheaply.
     let mut b = dexnet::pipeline::build::BuildOptions::default();
@@ -269,8 +296,12 @@ fn committed_v1_database_opens_and_checks() {
     std::fs::copy(&committed, &db).unwrap();
     let o = run_dexnet(&db, &["ls", "--json"]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let keys: Vec<String> =
-        json(&o)["objects"].as_array().unwrap().iter().map(|o| o["key"].as_str().unwrap().to_string()).collect();
+    let keys: Vec<String> = json(&o)["objects"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|o| o["key"].as_str().unwrap().to_string())
+        .collect();
     assert_eq!(keys, ["formats/cube", "formats/cube_ascii"]);
     for o in json(&run_dexnet(&db, &["ls", "--json"]))["objects"].as_array().unwrap() {
         assert_eq!(o["stages"], serde_json::json!(["mesh", "sdf", "grasps", "quality"]), "{o}");
@@ -287,7 +318,10 @@ fn committed_v1_database_opens_and_checks() {
     drop(s);
     // The file predates the features, embeddings, similarity and models tables: a build adds
     // them without a migration, and the release it carries is untouched.
-    let o = run_dexnet(&db, &["build", "--json", "--sdf-dim", "24", "--grasps", "5", "--samples", "10"]);
+    let o = run_dexnet(
+        &db,
+        &["build", "--json", "--sdf-dim", "24", "--grasps", "5", "--samples", "10"],
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     for o in json(&run_dexnet(&db, &["ls", "--json"]))["objects"].as_array().unwrap() {
         let stages = o["stages"].as_array().unwrap();
@@ -324,7 +358,10 @@ fn other_schema_versions_are_refused_with_advice() {
             assert_eq!(o.status.code(), Some(1), "{cmd:?}");
             let err = stderr(&o);
             assert_eq!(err.lines().count(), 1, "{err}");
-            assert!(err.contains(&format!("schema version {v}")) && err.contains("d.redb"), "{err}");
+            assert!(
+                err.contains(&format!("schema version {v}")) && err.contains("d.redb"),
+                "{err}"
+            );
             if v == 0 {
                 assert!(err.contains("dexnet migrate"), "{err}");
             } else {

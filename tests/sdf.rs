@@ -4,7 +4,6 @@
 use dexnet::mesh::{import, preprocess};
 use dexnet::sdf::{self, SdfGrid, SdfParams, reference};
 
-
 use crate::common::*;
 
 /// Agreement figures of one grid against its brute-force reference.
@@ -81,9 +80,20 @@ fn real_meshes_match_brute_force_at_32() {
             })
             .collect();
         let a = agreement(&grid, &mesh, &voxels);
-        report.push(format!("{rel}: sign {:.5}, near {:.5} voxel, far {:.3} voxel", a.sign, a.near, a.far));
-        assert!(a.sign >= 0.999, "{rel}: only {:.4} of voxels beyond one voxel agree in sign", a.sign);
-        assert!(a.near < 0.01, "{rel}: {:.4} voxel error within three voxels of the surface", a.near);
+        report.push(format!(
+            "{rel}: sign {:.5}, near {:.5} voxel, far {:.3} voxel",
+            a.sign, a.near, a.far
+        ));
+        assert!(
+            a.sign >= 0.999,
+            "{rel}: only {:.4} of voxels beyond one voxel agree in sign",
+            a.sign
+        );
+        assert!(
+            a.near < 0.01,
+            "{rel}: {:.4} voxel error within three voxels of the surface",
+            a.near
+        );
         assert!(a.far <= 0.5, "{rel}: {:.3} voxel error far from the surface", a.far);
     }
     println!("{}", report.join("\n"));

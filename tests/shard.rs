@@ -44,8 +44,10 @@ fn four_shards_merged_equal_one_build() {
         shards.push(out);
     }
     // A shard holds only its share.
-    let counts: Vec<usize> =
-        shards.iter().map(|s| json(&run_dexnet(s, &["ls", "--json"]))["objects"].as_array().unwrap().len()).collect();
+    let counts: Vec<usize> = shards
+        .iter()
+        .map(|s| json(&run_dexnet(s, &["ls", "--json"]))["objects"].as_array().unwrap().len())
+        .collect();
     assert_eq!(counts.iter().sum::<usize>(), 13, "{counts:?}");
     assert!(counts.iter().all(|&c| c < 13), "{counts:?}");
 
@@ -68,7 +70,22 @@ fn four_shards_merged_equal_one_build() {
 
     // A shard built with other parameters is refused, with both parameter sets named.
     let odd = dir.path().join("odd.redb");
-    let o = run_dexnet(&main, &["build", "--shard", "1/4", "--shard-out", odd.to_str().unwrap(), "--grasps", "5", "--samples", "10", "--sdf-dim", "48"]);
+    let o = run_dexnet(
+        &main,
+        &[
+            "build",
+            "--shard",
+            "1/4",
+            "--shard-out",
+            odd.to_str().unwrap(),
+            "--grasps",
+            "5",
+            "--samples",
+            "10",
+            "--sdf-dim",
+            "48",
+        ],
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     let o = run_dexnet(&main, &["merge", odd.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(1));
@@ -82,7 +99,18 @@ fn the_scheduler_picks_the_share() {
     let main = imported(dir.path(), "main.redb");
     let out = dir.path().join("slurm.redb");
     let o = std::process::Command::new(env!("CARGO_BIN_EXE_dexnet"))
-        .args(["--db", main.to_str().unwrap(), "build", "--stages", "sdf", "--sdf-dim", "24", "--shard", "--shard-out", out.to_str().unwrap()])
+        .args([
+            "--db",
+            main.to_str().unwrap(),
+            "build",
+            "--stages",
+            "sdf",
+            "--sdf-dim",
+            "24",
+            "--shard",
+            "--shard-out",
+            out.to_str().unwrap(),
+        ])
         .env("SLURM_ARRAY_TASK_ID", "2")
         .env("SLURM_ARRAY_TASK_MIN", "1")
         .env("SLURM_ARRAY_TASK_COUNT", "3")

@@ -79,8 +79,12 @@ fn similar_matches_brute_force_and_mesh_queries_change_nothing() {
     assert!(run_dexnet(&db, &["rm", "meshes/mug_r04_h10"]).status.success());
     let o = run_dexnet(&db, &["check", "--json"]);
     assert_eq!(json(&o)["ok"], true, "{}", stdout(&o));
-    let doc = json(&run_dexnet(&db, &["similar", "--mesh", mug.to_str().unwrap(), "-k", "20", "--json"]));
-    assert!(doc["neighbors"].as_array().unwrap().iter().all(|n| n["key"] != "meshes/mug_r04_h10"), "{doc}");
+    let doc =
+        json(&run_dexnet(&db, &["similar", "--mesh", mug.to_str().unwrap(), "-k", "20", "--json"]));
+    assert!(
+        doc["neighbors"].as_array().unwrap().iter().all(|n| n["key"] != "meshes/mug_r04_h10"),
+        "{doc}"
+    );
     assert_eq!(doc["neighbors"].as_array().unwrap().len(), 12);
 
     let o = run_dexnet(&db, &["similar", "no/such", "--json"]);
@@ -119,7 +123,11 @@ fn features_are_stored_per_grasp_and_check_catches_a_stale_index() {
     assert_eq!(o.status.code(), Some(1));
     let doc = json(&o);
     assert!(
-        doc["problems"].as_array().unwrap().iter().any(|p| p.as_str().unwrap().contains("meshes/sphere_r04's vector differs")),
+        doc["problems"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|p| p.as_str().unwrap().contains("meshes/sphere_r04's vector differs")),
         "{doc}"
     );
     // A refit repairs it.
@@ -142,7 +150,11 @@ fn a_missing_runtime_says_how_to_install_it() {
         .unwrap();
     assert_eq!(o.status.code(), Some(1));
     let err = stderr(&o);
-    assert!(err.contains("embedding stage did not run") && err.contains("pip install --target .ort onnxruntime"), "{err}");
+    assert!(
+        err.contains("embedding stage did not run")
+            && err.contains("pip install --target .ort onnxruntime"),
+        "{err}"
+    );
     let o = run_dexnet(&db, &["similar", "formats/cube"]);
     assert_eq!(o.status.code(), Some(1));
     assert!(stderr(&o).contains("no similarity index yet: run `dexnet build`"), "{}", stderr(&o));
@@ -153,7 +165,13 @@ fn readers_during_a_build_see_a_snapshot_or_are_told_it_is_busy() {
     let dir = tempfile::tempdir().unwrap();
     let db = built(dir.path(), "d.redb");
     // Rebuild everything with another seed while readers come and go.
-    let mut args = vec!["--db".to_string(), db.display().to_string(), "build".into(), "--seed".into(), "9".into()];
+    let mut args = vec![
+        "--db".to_string(),
+        db.display().to_string(),
+        "build".into(),
+        "--seed".into(),
+        "9".into(),
+    ];
     args.extend(FAST.iter().map(|s| s.to_string()));
     let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_dexnet"))
         .args(&args)
@@ -176,10 +194,18 @@ fn readers_during_a_build_see_a_snapshot_or_are_told_it_is_busy() {
         for r in &readers {
             let t0 = std::time::Instant::now();
             let o = run_dexnet(&db, r);
-            assert!(t0.elapsed() < std::time::Duration::from_secs(20), "`dexnet {}` hung", r.join(" "));
+            assert!(
+                t0.elapsed() < std::time::Duration::from_secs(20),
+                "`dexnet {}` hung",
+                r.join(" ")
+            );
             if !o.status.success() {
                 let err = stderr(&o);
-                assert!(err.contains("busy") && err.lines().count() == 1, "`dexnet {}`: {err}", r.join(" "));
+                assert!(
+                    err.contains("busy") && err.lines().count() == 1,
+                    "`dexnet {}`: {err}",
+                    r.join(" ")
+                );
             } else if r[0] == "ls" {
                 // A snapshot: every listed object is whole (its stages form a prefix of the pipeline).
                 for obj in json(&o)["objects"].as_array().unwrap() {

@@ -38,21 +38,34 @@ struct Args {
 
 fn parse_args() -> Result<Args, String> {
     let mut pos = Vec::new();
-    let mut args = Args { list: PathBuf::new(), out: PathBuf::new(), augment: 1, seed: 0, size: 32, max_angle: 20.0 };
+    let mut args = Args {
+        list: PathBuf::new(),
+        out: PathBuf::new(),
+        augment: 1,
+        seed: 0,
+        size: 32,
+        max_angle: 20.0,
+    };
     let mut it = std::env::args().skip(1);
     while let Some(a) = it.next() {
         let mut value = |name: &str| it.next().ok_or_else(|| format!("{name} needs a value"));
         match a.as_str() {
-            "--augment" => args.augment = value("--augment")?.parse().map_err(|e| format!("--augment: {e}"))?,
+            "--augment" => {
+                args.augment = value("--augment")?.parse().map_err(|e| format!("--augment: {e}"))?
+            }
             "--seed" => args.seed = value("--seed")?.parse().map_err(|e| format!("--seed: {e}"))?,
             "--size" => args.size = value("--size")?.parse().map_err(|e| format!("--size: {e}"))?,
-            "--max-angle" => args.max_angle = value("--max-angle")?.parse().map_err(|e| format!("--max-angle: {e}"))?,
+            "--max-angle" => {
+                args.max_angle =
+                    value("--max-angle")?.parse().map_err(|e| format!("--max-angle: {e}"))?
+            }
             _ if a.starts_with("--") => return Err(format!("unknown option {a}")),
             _ => pos.push(PathBuf::from(a)),
         }
     }
     let [list, out] = <[PathBuf; 2]>::try_from(pos).map_err(|_| {
-        "usage: embed_views LIST OUT.npy [--augment A] [--seed S] [--size N] [--max-angle DEG]".to_string()
+        "usage: embed_views LIST OUT.npy [--augment A] [--seed S] [--size N] [--max-angle DEG]"
+            .to_string()
     })?;
     if args.augment == 0 || args.size == 0 {
         return Err("--augment and --size must be positive".into());
@@ -70,12 +83,19 @@ pub fn augmentation(seed: u64, a: usize, max_angle_deg: Real) -> UnitQuaternion 
     let mut rng = ChaCha8Rng::seed_from_u64(seed.wrapping_add(a as u64));
     let flip = match rng.random_range(0..4u32) {
         0 => UnitQuaternion::identity(),
-        k => UnitQuaternion::from_axis_angle(&Vector3::ith_axis(k as usize - 1), std::f64::consts::PI),
+        k => UnitQuaternion::from_axis_angle(
+            &Vector3::ith_axis(k as usize - 1),
+            std::f64::consts::PI,
+        ),
     };
     // A uniform direction from three normals would need rand_distr; rejection in the cube is
     // as uniform.
     let axis = loop {
-        let v = Vector3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
+        let v = Vector3::new(
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+        );
         let n = v.norm();
         if n > 1e-3 && n <= 1.0 {
             break nalgebra::Unit::new_normalize(v);
@@ -87,14 +107,16 @@ pub fn augmentation(seed: u64, a: usize, max_angle_deg: Real) -> UnitQuaternion 
 
 fn load(path: &PathBuf, scanned: bool) -> Result<TriMesh, String> {
     let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let format = Format::from_path(path).ok_or_else(|| format!("{}: unknown mesh format", path.display()))?;
+    let format = Format::from_path(path)
+        .ok_or_else(|| format!("{}: unknown mesh format", path.display()))?;
     let mesh = parse(&bytes, format).map_err(|e| format!("{}: {e}", path.display()))?;
     Ok(canonicalize(&mesh, scanned).map_err(|e| format!("{}: {e}", path.display()))?.mesh)
 }
 
 fn run() -> Result<(), String> {
     let args = parse_args()?;
-    let text = std::fs::read_to_string(&args.list).map_err(|e| format!("{}: {e}", args.list.display()))?;
+    let text =
+        std::fs::read_to_string(&args.list).map_err(|e| format!("{}: {e}", args.list.display()))?;
     let entries: Vec<(PathBuf, bool)> = text
         .lines()
         .map(str::trim)
@@ -123,7 +145,14 @@ fn run() -> Result<(), String> {
             Ok(out)
         })
         .collect::<Result<_, _>>()?;
-    let shape = format!("({}, {}, {}, {}, {})", entries.len(), args.augment, NUM_VIEWS, args.size, args.size);
+    let shape = format!(
+        "({}, {}, {}, {}, {})",
+        entries.len(),
+        args.augment,
+        NUM_VIEWS,
+        args.size,
+        args.size
+    );
     write_npy_u8(&args.out, &shape, &images).map_err(|e| format!("{}: {e}", args.out.display()))
 }
 

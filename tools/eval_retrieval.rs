@@ -48,10 +48,15 @@ fn read_cla(path: &Path) -> Result<Vec<(String, String)>, String> {
     while let Some(line) = lines.next() {
         let parts: Vec<&str> = line.split_whitespace().collect();
         if parts.len() == 3 && !parts[0].chars().all(|c| c.is_ascii_digit()) {
-            let n: usize = parts[2].parse().map_err(|_| format!("{}: bad count in {line:?}", path.display()))?;
+            let n: usize = parts[2]
+                .parse()
+                .map_err(|_| format!("{}: bad count in {line:?}", path.display()))?;
             let mut taken = 0;
             while taken < n {
-                let id = lines.next().ok_or_else(|| format!("{}: class {} is short", path.display(), parts[0]))?.trim();
+                let id = lines
+                    .next()
+                    .ok_or_else(|| format!("{}: class {} is short", path.display(), parts[0]))?
+                    .trim();
                 if !id.is_empty() {
                     out.push((id.to_string(), parts[0].to_string()));
                     taken += 1;
@@ -87,7 +92,8 @@ fn loo_1nn(vectors: &[Vec<f32>], labels: &[&str]) -> f64 {
             if i == j {
                 continue;
             }
-            let d: f64 = vectors[i].iter().zip(&vectors[j]).map(|(a, b)| ((a - b) as f64).powi(2)).sum();
+            let d: f64 =
+                vectors[i].iter().zip(&vectors[j]).map(|(a, b)| ((a - b) as f64).powi(2)).sum();
             if d < best.0 {
                 best = (d, j);
             }
@@ -122,7 +128,10 @@ fn run() -> Result<(), String> {
             _ => return Err(format!("unknown argument {a}")),
         }
     }
-    rayon::ThreadPoolBuilder::new().num_threads(threads).build_global().map_err(|e| e.to_string())?;
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build_global()
+        .map_err(|e| e.to_string())?;
     let mut model = match &model_path {
         Some(p) => CnnModel::load(p),
         None => CnnModel::shipped(),
@@ -171,13 +180,17 @@ fn run() -> Result<(), String> {
     println!("leave-one-out 1-NN category accuracy (Euclidean):");
     println!("{:<10} {:>4} {:>16} {:>14} {:>10}", "set", "n", "cnn+pca(100)", "cnn pooled", "d2");
     for (name, select) in [("held-out", mask.clone()), ("all", vec![true; models.len()])] {
-        let set: Vec<&Object> = objects.iter().zip(&select).filter(|(_, s)| **s).map(|(o, _)| o).collect();
+        let set: Vec<&Object> =
+            objects.iter().zip(&select).filter(|(_, s)| **s).map(|(o, _)| o).collect();
         let labels: Vec<&str> = set.iter().map(|o| o.class.as_str()).collect();
         let dim = set[0].pooled.len();
         let rows: Vec<f32> = set.iter().flat_map(|o| o.pooled.iter().copied()).collect();
         let pca = Pca::fit(&rows, dim, EMBED_DIM).map_err(|e| e.to_string())?;
-        let embedded: Vec<Vec<f32>> =
-            set.iter().map(|o| pca.project(&o.pooled)).collect::<Result<_, _>>().map_err(|e| e.to_string())?;
+        let embedded: Vec<Vec<f32>> = set
+            .iter()
+            .map(|o| pca.project(&o.pooled))
+            .collect::<Result<_, _>>()
+            .map_err(|e| e.to_string())?;
         let pooled: Vec<Vec<f32>> = set.iter().map(|o| o.pooled.clone()).collect();
         let d2s: Vec<Vec<f32>> = set.iter().map(|o| o.d2.clone()).collect();
         println!(

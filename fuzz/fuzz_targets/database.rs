@@ -23,12 +23,19 @@ static IN_REDB: AtomicBool = AtomicBool::new(false);
 static HOOK: Once = Once::new();
 
 fn path() -> PathBuf {
-    let dir = if std::path::Path::new("/dev/shm").is_dir() { PathBuf::from("/dev/shm") } else { std::env::temp_dir() };
+    let dir = if std::path::Path::new("/dev/shm").is_dir() {
+        PathBuf::from("/dev/shm")
+    } else {
+        std::env::temp_dir()
+    };
     dir.join(format!("dexnet-fuzz-{}.redb", std::process::id()))
 }
 
 /// Writes the entries of a structured input into a fresh database at `path`.
-fn write_entries(path: &std::path::Path, mut data: &[u8]) -> Result<(), Box<dyn std::error::Error>> {
+fn write_entries(
+    path: &std::path::Path,
+    mut data: &[u8],
+) -> Result<(), Box<dyn std::error::Error>> {
     // What `Store::create` writes, in the same transaction as the entries (one file creation per
     // input keeps the target fast); an entry for table 0 may then overwrite any of it.
     let db = redb::Database::builder().set_cache_size(1 << 20).create(path)?;

@@ -11,6 +11,9 @@ fuzz_target!(|data: &[u8]| {
         assert!(!mesh.faces.is_empty(), "a parsed mesh without faces");
         let n = mesh.vertices.len();
         assert!(mesh.faces.iter().flatten().all(|&i| (i as usize) < n), "index out of range");
-        assert!(mesh.vertices.iter().all(|v| v.coords.iter().all(|c| c.is_finite())), "non-finite vertex");
+        assert!(
+            mesh.vertices.iter().all(|v| v.coords.iter().all(|c| c.is_finite())),
+            "non-finite vertex"
+        );
     }
 });

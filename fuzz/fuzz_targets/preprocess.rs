@@ -17,7 +17,10 @@ fuzz_target!(|data: &[u8]| {
     let Ok(can) = canonicalize(&mesh, scanned) else { return };
     let finite = |v: &[f64]| v.iter().all(|c| c.is_finite());
     assert!(!can.mesh.faces.is_empty());
-    assert!(can.mesh.vertices.iter().all(|p| finite(p.coords.as_slice())), "non-finite canonical vertex");
+    assert!(
+        can.mesh.vertices.iter().all(|p| finite(p.coords.as_slice())),
+        "non-finite canonical vertex"
+    );
     assert!(can.scale.is_finite() && can.scale > 0.0, "scale {}", can.scale);
     assert!(finite(can.obj_from_file.as_slice()), "non-finite transform");
     assert!(can.area.is_finite(), "area {}", can.area);

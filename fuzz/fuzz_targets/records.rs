@@ -16,7 +16,9 @@ fuzz_target!(|data: &[u8]| {
             let _ = records::from_bytes::<v1::ObjectRecord>(bytes);
         }
         1 => {
-            if let Ok(mesh) = v1::MeshRecord::decode(bytes, MAX_MESH_BYTES).and_then(v1::MeshRecord::into_mesh) {
+            if let Ok(mesh) =
+                v1::MeshRecord::decode(bytes, MAX_MESH_BYTES).and_then(v1::MeshRecord::into_mesh)
+            {
                 let n = mesh.vertices.len();
                 assert!(mesh.faces.iter().flatten().all(|&i| (i as usize) < n));
                 assert!(mesh.vertices.iter().all(|v| v.coords.iter().all(|c| c.is_finite())));

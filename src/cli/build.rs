@@ -6,10 +6,10 @@ use std::path::Path;
 use anyhow::Context;
 use serde_json::json;
 
-use crate::pipeline::build::{self, BuildOptions, Stage};
-use crate::pipeline::shard::{self, Shard};
 use crate::grasp::Gripper;
 use crate::grasp::antipodal::SamplerParams;
+use crate::pipeline::build::{self, BuildOptions, Stage};
+use crate::pipeline::shard::{self, Shard};
 use crate::sdf::SdfParams;
 use crate::store::{Access, Store};
 
@@ -90,7 +90,12 @@ impl From<StageArg> for Stage {
 
 pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     if args.sdf_dim < 2 * args.sdf_padding + 3 {
-        anyhow::bail!("--sdf-dim {} is too small for --sdf-padding {}: it needs at least {}", args.sdf_dim, args.sdf_padding, 2 * args.sdf_padding + 3);
+        anyhow::bail!(
+            "--sdf-dim {} is too small for --sdf-padding {}: it needs at least {}",
+            args.sdf_dim,
+            args.sdf_padding,
+            2 * args.sdf_padding + 3
+        );
     }
     if args.sdf_dim > 1024 {
         anyhow::bail!("--sdf-dim {} is larger than the supported 1024", args.sdf_dim);
@@ -104,25 +109,41 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         None => (Store::open(db, Access::Write)?, None),
         Some(sh) => {
             let out = args.shard_out.clone().unwrap_or_else(|| {
-                let stem = db.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "dexnet".into());
+                let stem = db
+                    .file_stem()
+                    .map(|s| s.to_string_lossy().into_owned())
+                    .unwrap_or_else(|| "dexnet".into());
                 db.with_file_name(format!("{stem}.shard-{}-of-{}.redb", sh.index, sh.count))
             });
-            let dest = if out.exists() { Store::open(&out, Access::Write)? } else { Store::create(&out)? };
+            let dest =
+                if out.exists() { Store::open(&out, Access::Write)? } else { Store::create(&out)? };
             if let Some(have) = dest.read()?.meta_str(shard::SHARD_KEY)?
-                && have != sh.to_string() {
-                    anyhow::bail!("{} is the shard file of share {have}, not {sh}", out.display());
-                }
+                && have != sh.to_string()
+            {
+                anyhow::bail!("{} is the shard file of share {have}, not {sh}", out.display());
+            }
             let source = Store::open(db, Access::Read)?;
             shard::fill_shard(&source, &dest, sh, &super::progress::Bar::new(args.json))?;
             (dest, Some(out))
         }
     };
     let opts = BuildOptions {
-        stages: if args.stages.is_empty() { Stage::ALL.to_vec() } else { args.stages.iter().map(|&s| s.into()).collect() },
+        stages: if args.stages.is_empty() {
+            Stage::ALL.to_vec()
+        } else {
+            args.stages.iter().map(|&s| s.into()).collect()
+        },
         sdf: SdfParams { dim: args.sdf_dim, padding: args.sdf_padding },
         gripper: Gripper { max_width: args.gripper_width },
-        sampler: SamplerParams { num_grasps: args.grasps, friction: args.friction, ..SamplerParams::default() },
-        quality: crate::pipeline::build::QualityOptions { samples: args.samples, ..Default::default() },
+        sampler: SamplerParams {
+            num_grasps: args.grasps,
+            friction: args.friction,
+            ..SamplerParams::default()
+        },
+        quality: crate::pipeline::build::QualityOptions {
+            samples: args.samples,
+            ..Default::default()
+        },
         features: Default::default(),
         model: args.model.clone(),
         refit_pca: args.refit_pca,
@@ -132,7 +153,10 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         anyhow::bail!("--friction must be a finite number at least 0, not {}", args.friction);
     }
     if !(args.gripper_width > 0.0 && args.gripper_width.is_finite()) {
-        anyhow::bail!("--gripper-width must be a positive number of metres, not {}", args.gripper_width);
+        anyhow::bail!(
+            "--gripper-width must be a positive number of metres, not {}",
+            args.gripper_width
+        );
     }
     let mut pool = rayon::ThreadPoolBuilder::new();
     if let Some(j) = args.jobs {
@@ -152,10 +176,15 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
             .iter()
             .map(|(s, done, current)| json!({"stage": s.name(), "computed": done, "up_to_date": current}))
             .collect();
-        let failed: Vec<_> =
-            report.failed.iter().map(|f| json!({"key": f.key, "stage": f.stage.name(), "error": f.error})).collect();
-        let errors: Vec<_> = report.errors.iter().map(|(s, e)| json!({"stage": s.name(), "error": e})).collect();
-        let mut doc = json!({"stages": stages, "failed": failed, "errors": errors, "seconds": seconds});
+        let failed: Vec<_> = report
+            .failed
+            .iter()
+            .map(|f| json!({"key": f.key, "stage": f.stage.name(), "error": f.error}))
+            .collect();
+        let errors: Vec<_> =
+            report.errors.iter().map(|(s, e)| json!({"stage": s.name(), "error": e})).collect();
+        let mut doc =
+            json!({"stages": stages, "failed": failed, "errors": errors, "seconds": seconds});
         if let Some(p) = &shard_path {
             doc["shard"] = json!(p.display().to_string());
         }
@@ -173,7 +202,10 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         }
         t.push_str(&format!("{} failed, {seconds:.1} s\n", report.failed.len()));
         if let Some(p) = &shard_path {
-            t.push_str(&format!("shard written to {}; fold it in with `dexnet merge`\n", p.display()));
+            t.push_str(&format!(
+                "shard written to {}; fold it in with `dexnet merge`\n",
+                p.display()
+            ));
         }
         super::output::lines(&t)?;
     }

@@ -30,13 +30,15 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
             check::run(&r)?
         }
         Err(e @ (StoreError::Missing { .. } | StoreError::Busy { .. })) => return Err(e.into()),
-        Err(StoreError::Damaged { path, detail }) => {
-            check::CheckReport { objects: 0, problems: vec![format!("{} cannot be opened: {detail}", path.display())] }
-        }
+        Err(StoreError::Damaged { path, detail }) => check::CheckReport {
+            objects: 0,
+            problems: vec![format!("{} cannot be opened: {detail}", path.display())],
+        },
         Err(e) => check::CheckReport { objects: 0, problems: vec![e.to_string()] },
     };
     if args.json {
-        let mut doc = json!({"ok": report.ok(), "objects": report.objects, "problems": report.problems});
+        let mut doc =
+            json!({"ok": report.ok(), "objects": report.objects, "problems": report.problems});
         if let Some(d) = &digest {
             doc["digest"] = json!(d);
         }

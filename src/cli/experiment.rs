@@ -11,7 +11,9 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, bail};
 use serde_json::json;
 
-use crate::pipeline::experiment::{self, ExperimentOptions, ExperimentResult, Variant, iterations_to_reach};
+use crate::pipeline::experiment::{
+    self, ExperimentOptions, ExperimentResult, Variant, iterations_to_reach,
+};
 use crate::planner::Policy;
 use crate::planner::kernel::Bandwidths;
 use crate::store::{Access, Store};
@@ -69,12 +71,18 @@ fn color(p: Variant) -> Rgb {
     }
 }
 
-fn figure(title: &str, res: &ExperimentResult, curves: &[Vec<f64>], stderr: Option<&[Vec<f64>]>) -> Figure {
+fn figure(
+    title: &str,
+    res: &ExperimentResult,
+    curves: &[Vec<f64>],
+    stderr: Option<&[Vec<f64>]>,
+) -> Figure {
     let mut f = Figure::new(title, "iteration", "normalised P_F");
     f.x_log = true;
     f.y_range = Some((0.0, 1.02));
     for (i, p) in res.policies.iter().enumerate() {
-        let pts: Vec<(f64, f64)> = curves[i].iter().enumerate().map(|(t, &v)| ((t + 1) as f64, v)).collect();
+        let pts: Vec<(f64, f64)> =
+            curves[i].iter().enumerate().map(|(t, &v)| ((t + 1) as f64, v)).collect();
         let mut s = Series::new(p.name(), color(*p), pts);
         if let Some(se) = stderr {
             s = s.with_band(curves[i].iter().zip(&se[i]).map(|(m, e)| (m - e, m + e)).collect());
@@ -85,7 +93,9 @@ fn figure(title: &str, res: &ExperimentResult, curves: &[Vec<f64>], stderr: Opti
 }
 
 fn file_safe(key: &str) -> String {
-    key.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' }).collect()
+    key.chars()
+        .map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' })
+        .collect()
 }
 
 /// Normalised P_F at iteration `t` (1-based), clamped to the run's length.
@@ -100,7 +110,8 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     if args.bandwidths.as_ref().is_some_and(|v| v.len() != 3) {
         bail!("--bandwidths takes three numbers C_g,C_d,C_s");
     }
-    let bandwidths = args.bandwidths.as_ref().map(|v| Bandwidths { grasp: v[0], gradient: v[1], shape: v[2] });
+    let bandwidths =
+        args.bandwidths.as_ref().map(|v| Bandwidths { grasp: v[0], gradient: v[1], shape: v[2] });
     if let Some(b) = &bandwidths {
         b.validate()?;
     }
@@ -119,9 +130,11 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
             .chain(args.ablation.then_some(Variant::WithinKernel))
             .collect(),
     };
-    std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
     // Fitting stores the bandwidths, so the database is opened for writing.
-    let store = Store::open(db, if opts.bandwidths.is_some() { Access::Read } else { Access::Write })?;
+    let store =
+        Store::open(db, if opts.bandwidths.is_some() { Access::Read } else { Access::Write })?;
     let mut pool = rayon::ThreadPoolBuilder::new();
     if let Some(j) = args.jobs {
         pool = pool.num_threads(j.max(1));
@@ -134,7 +147,10 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     let bar = super::progress::Bar::new(args.json);
     let res = pool.install(|| experiment::run(&store, &opts, &bar))?;
     if res.objects.is_empty() {
-        bail!("no test object could be run ({} skipped); build more objects first", res.skipped.len());
+        bail!(
+            "no test object could be run ({} skipped); build more objects first",
+            res.skipped.len()
+        );
     }
     let t_max = res.iterations;
     let ti = res.policies.iter().position(|&p| p == Variant::Plain(Policy::Thompson));
@@ -144,7 +160,14 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     let mut csv = String::from("iteration,policy,mean_normalized_pf,std_error\n");
     for (i, p) in res.policies.iter().enumerate() {
         for t in 0..t_max {
-            let _ = writeln!(csv, "{},{},{:.6},{:.6}", t + 1, p.name(), res.mean[i][t], res.stderr[i][t]);
+            let _ = writeln!(
+                csv,
+                "{},{},{:.6},{:.6}",
+                t + 1,
+                p.name(),
+                res.mean[i][t],
+                res.stderr[i][t]
+            );
         }
     }
     write(&args.out.join("convergence.csv"), csv.as_bytes())?;
@@ -155,7 +178,9 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
 
     // Per object.
     let checkpoints = [1usize, 10, 100, 1000, t_max];
-    let mut ocsv = String::from("key,category,nearest_prior,nearest_distance,nearest_same_category,policy,pf_at_1,pf_at_10,pf_at_100,pf_at_1000,pf_at_T,iterations_to_ts_best\n");
+    let mut ocsv = String::from(
+        "key,category,nearest_prior,nearest_distance,nearest_same_category,policy,pf_at_1,pf_at_10,pf_at_100,pf_at_1000,pf_at_T,iterations_to_ts_best\n",
+    );
     let mut per_object = Vec::new();
     for o in &res.objects {
         let ts_obj_best = ti.map(|i| o.curves[i].iter().copied().fold(0.0, f64::max));
@@ -173,7 +198,11 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
                 nearest.map_or(String::new(), |n| format!("{:.4}", n.1)),
                 same.map_or(String::new(), |s| s.to_string()),
                 p.name(),
-                checkpoints.iter().map(|&t| format!("{:.4}", at(&o.curves[i], t))).collect::<Vec<_>>().join(","),
+                checkpoints
+                    .iter()
+                    .map(|&t| format!("{:.4}", at(&o.curves[i], t)))
+                    .collect::<Vec<_>>()
+                    .join(","),
                 reach.map_or(String::new(), |r| r.to_string()),
             );
             pols.insert(
@@ -193,7 +222,12 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
             eprintln!("dexnet: --show {key}: the object was skipped, so it has no curves");
             continue;
         };
-        let f = figure(&format!("{} ({})", o.key, o.category.as_deref().unwrap_or("-")), &res, &o.curves, None);
+        let f = figure(
+            &format!("{} ({})", o.key, o.category.as_deref().unwrap_or("-")),
+            &res,
+            &o.curves,
+            None,
+        );
         let stem = args.out.join(format!("object-{}", file_safe(key)));
         write(&stem.with_extension("svg"), f.to_svg(640, 420)?.as_bytes())?;
         write(&stem.with_extension("png"), &f.to_png(640, 420)?)?;
@@ -208,7 +242,13 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
             f
         })
         .collect();
-    let layout = GridLayout { cols: 4, cell_width: 320, cell_height: 220, title: "per test object".into(), shared_legend: true };
+    let layout = GridLayout {
+        cols: 4,
+        cell_width: 320,
+        cell_height: 220,
+        title: "per test object".into(),
+        shared_legend: true,
+    };
     write(&args.out.join("objects.svg"), grid_to_svg(&figs, &layout)?.as_bytes())?;
     write(&args.out.join("objects.png"), &grid_to_png(&figs, &layout)?)?;
 
@@ -255,7 +295,11 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         b.shape,
         if res.fitted.is_some() { " (fitted, stored)" } else { "" }
     );
-    let _ = writeln!(t, "policy              P_F@1   P_F@100  P_F@{t_max:<5} iterations to Thompson's best ({:.3})", ts_best.unwrap_or(f64::NAN));
+    let _ = writeln!(
+        t,
+        "policy              P_F@1   P_F@100  P_F@{t_max:<5} iterations to Thompson's best ({:.3})",
+        ts_best.unwrap_or(f64::NAN)
+    );
     for (i, p) in res.policies.iter().enumerate() {
         let reach = ts_best.and_then(|b| iterations_to_reach(&res.mean[i], b));
         let _ = writeln!(
@@ -271,7 +315,11 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     for (k, why) in &res.skipped {
         let _ = writeln!(t, "skipped {k}: {why}");
     }
-    let _ = writeln!(t, "wrote {}/convergence.csv, .svg, .png, objects.csv, objects.svg, .png, summary.json", args.out.display());
+    let _ = writeln!(
+        t,
+        "wrote {}/convergence.csv, .svg, .png, objects.csv, objects.svg, .png, summary.json",
+        args.out.display()
+    );
     super::output::lines(&t)?;
     Ok(0)
 }

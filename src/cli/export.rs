@@ -60,24 +60,35 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         bail!("{} already exists; pass --force to replace it", args.out.display());
     }
     if let Some(x) = args.min_pf
-        && !(0.0..=1.0).contains(&x) {
-            bail!("--min-pf must be between 0 and 1, not {x}");
-        }
+        && !(0.0..=1.0).contains(&x)
+    {
+        bail!("--min-pf must be between 0 and 1, not {x}");
+    }
     let store = Store::open(db, Access::Read)?;
-    let sel = Selection { release: args.release.clone(), pattern: args.objects.clone(), min_pf: args.min_pf, with_sdf: args.sdf };
+    let sel = Selection {
+        release: args.release.clone(),
+        pattern: args.objects.clone(),
+        min_pf: args.min_pf,
+        with_sdf: args.sdf,
+    };
     let objects = {
         let r = store.read()?;
         source::load(&r, &sel)?
     };
     let opts = ExportOptions { pf_threshold: args.pf_threshold, ..ExportOptions::default() };
-    let name = args.out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "export".into());
+    let name = args
+        .out
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "export".into());
     let tmp = args.out.with_file_name(format!(".{name}.partial-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&tmp);
     let _ = std::fs::remove_file(&tmp);
     let result = (|| -> anyhow::Result<()> {
         match args.format {
             Format::Csv | Format::Npz => {
-                let f = std::fs::File::create(&tmp).with_context(|| format!("cannot create {}", tmp.display()))?;
+                let f = std::fs::File::create(&tmp)
+                    .with_context(|| format!("cannot create {}", tmp.display()))?;
                 let mut w = BufWriter::new(f);
                 if args.format == Format::Csv {
                     ex::csv::write_csv(&objects, &mut w)?;
@@ -105,12 +116,19 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
             std::fs::remove_file(&args.out)?;
         }
     }
-    std::fs::rename(&tmp, &args.out).with_context(|| format!("cannot move the export into {}", args.out.display()))?;
+    std::fs::rename(&tmp, &args.out)
+        .with_context(|| format!("cannot move the export into {}", args.out.display()))?;
     let grasps: usize = objects.iter().map(|o| o.grasps.len()).sum();
     if args.json {
-        super::output::json(&json!({"out": args.out.display().to_string(), "objects": objects.len(), "grasps": grasps}))?;
+        super::output::json(
+            &json!({"out": args.out.display().to_string(), "objects": objects.len(), "grasps": grasps}),
+        )?;
     } else {
-        super::output::lines(&format!("wrote {} objects, {grasps} grasps to {}\n", objects.len(), args.out.display()))?;
+        super::output::lines(&format!(
+            "wrote {} objects, {grasps} grasps to {}\n",
+            objects.len(),
+            args.out.display()
+        ))?;
     }
     Ok(0)
 }

@@ -60,14 +60,21 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     let store = Store::open(db, Access::Write)?;
     let opts = ImportOptions {
         layout: args.layout.into(),
-        discover: DiscoverOptions { classes: args.classes.clone(), category: args.category.clone(), scanned: args.scanned },
+        discover: DiscoverOptions {
+            classes: args.classes.clone(),
+            category: args.category.clone(),
+            scanned: args.scanned,
+        },
         replace: args.replace,
     };
     let bar = super::progress::Bar::new(args.json);
     let report = import::run(&store, &args.paths, &opts, &bar)?;
     if args.json {
-        let failed: Vec<_> =
-            report.failed.iter().map(|r| json!({"path": r.path.display().to_string(), "error": r.error})).collect();
+        let failed: Vec<_> = report
+            .failed
+            .iter()
+            .map(|r| json!({"path": r.path.display().to_string(), "error": r.error}))
+            .collect();
         super::output::json(&json!({
             "imported": report.imported.len(),
             "unchanged": report.unchanged.len(),

@@ -34,7 +34,10 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         return Ok(0);
     }
     let width = objects.iter().map(|o| o.key.len()).max().unwrap_or(3).max(3);
-    let mut text = format!("{:<width$}  {:<12}  {:>8}  {:>8}  {:<10}  {}\n", "key", "category", "vertices", "faces", "watertight", "stages");
+    let mut text = format!(
+        "{:<width$}  {:<12}  {:>8}  {:>8}  {:<10}  {}\n",
+        "key", "category", "vertices", "faces", "watertight", "stages"
+    );
     for o in &objects {
         text.push_str(&format!(
             "{:<width$}  {:<12}  {:>8}  {:>8}  {:<10}  {}\n",

@@ -40,7 +40,11 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     let mut index = json!(null);
     if changed && target.read()?.meta_str(shard::SHARD_KEY)?.is_none() {
         let r = crate::pipeline::index::refresh_store(&target, false)?;
-        text.push_str(&format!("index: {} objects{}\n", r.indexed, if r.fitted { ", PCA fitted" } else { "" }));
+        text.push_str(&format!(
+            "index: {} objects{}\n",
+            r.indexed,
+            if r.fitted { ", PCA fitted" } else { "" }
+        ));
         index = json!({"indexed": r.indexed, "fitted": r.fitted});
     }
     if args.json {

@@ -9,8 +9,12 @@ pub struct Args {}
 
 pub fn run(db: &Path, _args: &Args) -> anyhow::Result<i32> {
     let msg = match migrate::migrate(db)? {
-        Outcome::AlreadyCurrent { version } => format!("{} is already at schema version {version}\n", db.display()),
-        Outcome::Upgraded { from, to } => format!("upgraded {} from schema version {from} to {to}\n", db.display()),
+        Outcome::AlreadyCurrent { version } => {
+            format!("{} is already at schema version {version}\n", db.display())
+        }
+        Outcome::Upgraded { from, to } => {
+            format!("upgraded {} from schema version {from} to {to}\n", db.display())
+        }
     };
     super::output::lines(&msg)?;
     Ok(0)

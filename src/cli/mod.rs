@@ -111,9 +111,15 @@ pub fn run() -> i32 {
                 .unwrap_or_default();
             let in_redb = PANIC_FILE.lock().map(|f| f.contains("redb-")).unwrap_or(false);
             if in_redb {
-                eprintln!("dexnet: database {} is damaged ({what}); `dexnet check` lists the problems", cli.db.display());
+                eprintln!(
+                    "dexnet: database {} is damaged ({what}); `dexnet check` lists the problems",
+                    cli.db.display()
+                );
             } else {
-                eprintln!("dexnet: internal error while working on {}: {what}; please report it", cli.db.display());
+                eprintln!(
+                    "dexnet: internal error while working on {}: {what}; please report it",
+                    cli.db.display()
+                );
             }
             1
         }

@@ -15,7 +15,7 @@ use crate::embed::Embedder;
 use crate::grasp::Gripper;
 use crate::grasp::antipodal::{self, SamplerParams};
 use crate::mesh::TriMesh;
-use crate::pipeline::build::{grasp_set_record, object_rng, torque_scale, BuildOptions};
+use crate::pipeline::build::{BuildOptions, grasp_set_record, object_rng, torque_scale};
 use crate::pipeline::embed::ModelSource;
 use crate::pipeline::index::Similarity;
 use crate::pipeline::plan::{self, PlanObject};
@@ -71,17 +71,37 @@ struct Fresh {
 }
 
 /// SDF, antipodal grasps and features of `mesh`, none of it stored, with the build's defaults.
-fn fresh(mesh: &TriMesh, key: &str, content_hash: [u8; 32], k: usize, seed: u64, embedding: Vec<f32>) -> anyhow::Result<Fresh> {
-    let opts = BuildOptions { sampler: SamplerParams { num_grasps: k, ..SamplerParams::default() }, seed, ..BuildOptions::default() };
-    let grid = crate::sdf::compute(mesh, &SdfParams::default()).map_err(|e| anyhow!("cannot compute the SDF of {key}: {e}"))?;
+fn fresh(
+    mesh: &TriMesh,
+    key: &str,
+    content_hash: [u8; 32],
+    k: usize,
+    seed: u64,
+    embedding: Vec<f32>,
+) -> anyhow::Result<Fresh> {
+    let opts = BuildOptions {
+        sampler: SamplerParams { num_grasps: k, ..SamplerParams::default() },
+        seed,
+        ..BuildOptions::default()
+    };
+    let grid = crate::sdf::compute(mesh, &SdfParams::default())
+        .map_err(|e| anyhow!("cannot compute the SDF of {key}: {e}"))?;
     let view = grid.view();
     let mut rng = object_rng(seed, &content_hash, "grasps", 0);
     let sampled = antipodal::sample(mesh, &view, &opts.gripper, &opts.sampler, &mut rng);
-    let set = grasp_set_record(&sampled, crate::pipeline::build::grasp_params_record(&opts), content_hash);
-    let feats = crate::pipeline::features::feature_set(&view, &set.grasps, content_hash, &opts.features);
+    let set = grasp_set_record(
+        &sampled,
+        crate::pipeline::build::grasp_params_record(&opts),
+        content_hash,
+    );
+    let feats =
+        crate::pipeline::features::feature_set(&view, &set.grasps, content_hash, &opts.features);
     let features = ObjectFeatures {
         embedding,
-        grasps: plan::grasp_features(&set.grasps, Some((feats.values.as_slice(), feats.len as usize))),
+        grasps: plan::grasp_features(
+            &set.grasps,
+            Some((feats.values.as_slice(), feats.len as usize)),
+        ),
     };
     let object = PlanObject {
         key: key.to_string(),
@@ -106,7 +126,9 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     let dbs = db.display().to_string();
     let sim = Similarity::load(&r, &dbs).ok();
     let bandwidths = match &args.bandwidths {
-        Some(v) if v.len() != 3 => bail!("--bandwidths takes three numbers C_g,C_d,C_s, not {}", v.len()),
+        Some(v) if v.len() != 3 => {
+            bail!("--bandwidths takes three numbers C_g,C_d,C_s, not {}", v.len())
+        }
         Some(v) => Bandwidths { grasp: v[0], gradient: v[1], shape: v[2] },
         None => plan::stored_bandwidths(&r)?.unwrap_or_default(),
     };
@@ -116,22 +138,39 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     // The object: stored, or computed in memory.
     let (name, mesh_for_fresh, hash, embedding, exclude) = match (&args.key, &args.mesh) {
         (Some(key), _) => {
-            let o = r.object(key)?.ok_or_else(|| anyhow!("no object {key:?} in {dbs}; `dexnet ls` lists the keys"))?;
-            let emb = sim.as_ref().and_then(|s| s.embedding_of(key)).map(<[f32]>::to_vec).unwrap_or_default();
-            let stored = r.grasps(key)?.is_some_and(|s| s.content_hash == o.content_hash && !s.grasps.is_empty());
-            let mesh = if stored { None } else { Some(r.mesh(key)?.ok_or_else(|| anyhow!("object {key} has no mesh"))?) };
+            let o = r
+                .object(key)?
+                .ok_or_else(|| anyhow!("no object {key:?} in {dbs}; `dexnet ls` lists the keys"))?;
+            let emb = sim
+                .as_ref()
+                .and_then(|s| s.embedding_of(key))
+                .map(<[f32]>::to_vec)
+                .unwrap_or_default();
+            let stored = r
+                .grasps(key)?
+                .is_some_and(|s| s.content_hash == o.content_hash && !s.grasps.is_empty());
+            let mesh = if stored {
+                None
+            } else {
+                Some(r.mesh(key)?.ok_or_else(|| anyhow!("object {key} has no mesh"))?)
+            };
             (key.clone(), mesh, o.content_hash, emb, Some(key.clone()))
         }
         (None, Some(path)) => {
             let mesh = super::meshfile::canonical_mesh(path, args.scanned)?;
-            let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+            let bytes =
+                std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
             let hash: [u8; 32] = blake3::hash(&bytes).into();
             let emb = if needs_priors {
                 let sim = sim.as_ref().ok_or_else(|| anyhow!("database {dbs} has no similarity index for priors: run `dexnet build`, or plan with --policy thompson"))?;
                 let source = ModelSource::of_database(&r)?;
                 let mut embedder = Embedder::new(source.open()?);
-                let pooled = embedder.pooled_features(&mesh).with_context(|| format!("cannot embed {}", path.display()))?;
-                sim.pca.project(&pooled).map_err(|e| anyhow!("cannot project {}: {e}", path.display()))?
+                let pooled = embedder
+                    .pooled_features(&mesh)
+                    .with_context(|| format!("cannot embed {}", path.display()))?;
+                sim.pca
+                    .project(&pooled)
+                    .map_err(|e| anyhow!("cannot project {}: {e}", path.display()))?
             } else {
                 Vec::new()
             };
@@ -153,8 +192,17 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
 
     // Priors from the M nearest stored objects.
     let priors = match (&sim, needs_priors) {
-        (Some(s), true) => plan::priors(&r, s, &object.features.embedding, args.neighbors, exclude.as_deref(), &|_| true)?,
-        (None, true) => bail!("database {dbs} has no similarity index for priors: run `dexnet build`, or plan with --policy thompson"),
+        (Some(s), true) => plan::priors(
+            &r,
+            s,
+            &object.features.embedding,
+            args.neighbors,
+            exclude.as_deref(),
+            &|_| true,
+        )?,
+        (None, true) => bail!(
+            "database {dbs} has no similarity index for priors: run `dexnet build`, or plan with --policy thompson"
+        ),
         _ => Vec::new(),
     };
     let model = if policy == Policy::Dexnet {
@@ -169,13 +217,30 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     let ranked = match &fresh {
         Some(f) => {
             let params = plan::robust_params(None, f.torque, Gripper::default());
-            plan_on(&f.grid.view(), &object, params, model, choices, samples, args.iterations, policy)
+            plan_on(
+                &f.grid.view(),
+                &object,
+                params,
+                model,
+                choices,
+                samples,
+                args.iterations,
+                policy,
+            )
         }
         None => {
             let sdfs = r.sdfs()?;
-            let guard = sdfs.get(&name)?.ok_or_else(|| anyhow!("object {name} has grasps but no SDF: run `dexnet build`"))?;
-            let view = guard.record()?.view().map_err(|e| anyhow!("the SDF of {name} is unusable: {e}"))?;
-            let torque = object.quality.as_ref().map_or_else(|| r.mesh(&name).ok().flatten().map_or(1.0, |m| torque_scale(&m)), |q| q.torque_scale);
+            let guard = sdfs.get(&name)?.ok_or_else(|| {
+                anyhow!("object {name} has grasps but no SDF: run `dexnet build`")
+            })?;
+            let view = guard
+                .record()?
+                .view()
+                .map_err(|e| anyhow!("the SDF of {name} is unusable: {e}"))?;
+            let torque = object.quality.as_ref().map_or_else(
+                || r.mesh(&name).ok().flatten().map_or(1.0, |m| torque_scale(&m)),
+                |q| q.torque_scale,
+            );
             let params = plan::robust_params(object.quality.as_ref(), torque, Gripper::default());
             plan_on(&view, &object, params, model, choices, samples, args.iterations, policy)
         }
@@ -199,7 +264,8 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         })
         .collect();
     if args.json {
-        let neighbors: Vec<_> = priors.iter().map(|(k, d, _)| json!({"key": k, "distance": d})).collect();
+        let neighbors: Vec<_> =
+            priors.iter().map(|(k, d, _)| json!({"key": k, "distance": d})).collect();
         super::output::json(&json!({
             "object": name,
             "policy": policy.name(),

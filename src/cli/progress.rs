@@ -25,7 +25,9 @@ impl Progress for Bar {
             return;
         }
         let bar = ProgressBar::new(total);
-        if let Ok(style) = ProgressStyle::with_template("{msg:>10} [{bar:40}] {pos}/{len} {per_sec} eta {eta}") {
+        if let Ok(style) =
+            ProgressStyle::with_template("{msg:>10} [{bar:40}] {pos}/{len} {per_sec} eta {eta}")
+        {
             bar.set_style(style.progress_chars("=> "));
         }
         bar.set_message(what.to_string());
@@ -36,15 +38,17 @@ impl Progress for Bar {
 
     fn advance(&self, n: u64) {
         if let Ok(b) = self.bar.lock()
-            && let Some(b) = b.as_ref() {
-                b.inc(n);
-            }
+            && let Some(b) = b.as_ref()
+        {
+            b.inc(n);
+        }
     }
 
     fn finish(&self) {
         if let Ok(mut b) = self.bar.lock()
-            && let Some(b) = b.take() {
-                b.finish_and_clear();
-            }
+            && let Some(b) = b.take()
+        {
+            b.finish_and_clear();
+        }
     }
 }

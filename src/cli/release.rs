@@ -92,9 +92,15 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
             let store = Store::open(db, Access::Write)?;
             let snapshot = store.read()?;
             if snapshot.release(name)?.is_some() {
-                bail!("release {name} already exists in {}; releases never change, pick another name", db.display());
+                bail!(
+                    "release {name} already exists in {}; releases never change, pick another name",
+                    db.display()
+                );
             }
-            let now = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+            let now = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map(|d| d.as_secs())
+                .unwrap_or(0);
             let mut tx = store.write()?;
             let rel = tx.create_release(&snapshot, name, note.as_deref(), *with_sdf, now)?;
             tx.commit()?;
@@ -105,7 +111,11 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         Action::List { json: j } => {
             let store = Store::open(db, Access::Read)?;
             let r = store.read()?;
-            let docs = r.releases()?.iter().map(|rel| summary(&r, rel)).collect::<anyhow::Result<Vec<_>>>()?;
+            let docs = r
+                .releases()?
+                .iter()
+                .map(|rel| summary(&r, rel))
+                .collect::<anyhow::Result<Vec<_>>>()?;
             if *j {
                 super::output::json(&json!({ "releases": docs }))?;
             } else {
@@ -120,7 +130,9 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         Action::Show { name, json: j } => {
             let store = Store::open(db, Access::Read)?;
             let r = store.read()?;
-            let rel = r.release(name)?.ok_or_else(|| anyhow!("no release {name:?} in {}; `dexnet release list` lists them", db.display()))?;
+            let rel = r.release(name)?.ok_or_else(|| {
+                anyhow!("no release {name:?} in {}; `dexnet release list` lists them", db.display())
+            })?;
             print(&summary(&r, &rel)?, *j)?;
         }
     }

@@ -39,7 +39,9 @@ pub struct Args {
 }
 
 pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
-    if args.out.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() != Some("png") {
+    if args.out.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref()
+        != Some("png")
+    {
         bail!("--out {} must end in .png", args.out.display());
     }
     if args.out.exists() && !args.force {
@@ -47,16 +49,31 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     }
     let store = Store::open(db, Access::Read)?;
     let r = store.read()?;
-    let o = r.object(&args.key)?.ok_or_else(|| anyhow!("no object {:?} in {}; `dexnet ls` lists the keys", args.key, db.display()))?;
+    let o = r.object(&args.key)?.ok_or_else(|| {
+        anyhow!("no object {:?} in {}; `dexnet ls` lists the keys", args.key, db.display())
+    })?;
     let mesh = r.mesh(&o.key)?.ok_or_else(|| anyhow!("object {} has no mesh", o.key))?;
     let mut marks: Vec<(u32, GraspMark)> = Vec::new();
     if let Some(set) = r.grasps(&o.key)?.filter(|s| s.content_hash == o.content_hash) {
-        let pf = |i: usize| set.quality.as_ref().and_then(|q| q.labels.get(i)).map_or(f64::NAN, |l| l.pf);
+        let pf = |i: usize| {
+            set.quality.as_ref().and_then(|q| q.labels.get(i)).map_or(f64::NAN, |l| l.pf)
+        };
         marks = set
             .grasps
             .iter()
             .enumerate()
-            .map(|(i, g)| (g.id, GraspMark { center: g.center, axis: g.axis, width: g.width, contacts: g.contacts, score: pf(i) }))
+            .map(|(i, g)| {
+                (
+                    g.id,
+                    GraspMark {
+                        center: g.center,
+                        axis: g.axis,
+                        width: g.width,
+                        contacts: g.contacts,
+                        score: pf(i),
+                    },
+                )
+            })
             .collect();
         if set.quality.is_some() {
             marks.sort_by(|a, b| b.1.score.total_cmp(&a.1.score).then(a.0.cmp(&b.0)));
@@ -72,11 +89,15 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     };
     let verts: Vec<[f64; 3]> = mesh.vertices.iter().map(|p| [p.x, p.y, p.z]).collect();
     let grasps: Vec<GraspMark> = marks.iter().map(|m| m.1.clone()).collect();
-    let png = render_picture(&verts, &mesh.faces, &grasps, &opts).map_err(|e| anyhow!("cannot draw {}: {e}", o.key))?;
-    std::fs::write(&args.out, &png).with_context(|| format!("cannot write {}", args.out.display()))?;
+    let png = render_picture(&verts, &mesh.faces, &grasps, &opts)
+        .map_err(|e| anyhow!("cannot draw {}: {e}", o.key))?;
+    std::fs::write(&args.out, &png)
+        .with_context(|| format!("cannot write {}", args.out.display()))?;
     if args.json {
         let drawn: Vec<_> = marks.iter().map(|(id, m)| json!({"id": id, "pf": if m.score.is_nan() { None } else { Some(m.score) }})).collect();
-        super::output::json(&json!({"object": o.key, "out": args.out.display().to_string(), "grasps": drawn}))?;
+        super::output::json(
+            &json!({"object": o.key, "out": args.out.display().to_string(), "grasps": drawn}),
+        )?;
     } else {
         super::output::lines(&format!("wrote {} ({} grasps)\n", args.out.display(), marks.len()))?;
     }

@@ -38,18 +38,23 @@ pub struct Args {
 }
 
 pub fn run(_db: &Path, args: &Args) -> anyhow::Result<i32> {
-    let format = Format::from_path(&args.mesh)
-        .with_context(|| format!("{} is not a mesh file (expected .obj, .off, .ply or .stl)", args.mesh.display()))?;
-    let kind = match args.out.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
-        Some("npy") => "npy",
-        Some("sdf") => "sdf",
-        _ => bail!("--out {} must end in .npy or .sdf", args.out.display()),
-    };
+    let format = Format::from_path(&args.mesh).with_context(|| {
+        format!("{} is not a mesh file (expected .obj, .off, .ply or .stl)", args.mesh.display())
+    })?;
+    let kind =
+        match args.out.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref()
+        {
+            Some("npy") => "npy",
+            Some("sdf") => "sdf",
+            _ => bail!("--out {} must end in .npy or .sdf", args.out.display()),
+        };
     if args.out.exists() && !args.force {
         bail!("{} already exists; pass --force to overwrite it", args.out.display());
     }
-    let bytes = std::fs::read(&args.mesh).with_context(|| format!("cannot read {}", args.mesh.display()))?;
-    let mut mesh = import::parse(&bytes, format).with_context(|| format!("cannot parse {}", args.mesh.display()))?;
+    let bytes = std::fs::read(&args.mesh)
+        .with_context(|| format!("cannot read {}", args.mesh.display()))?;
+    let mut mesh = import::parse(&bytes, format)
+        .with_context(|| format!("cannot parse {}", args.mesh.display()))?;
     if args.preprocess {
         mesh = preprocess::canonicalize(&mesh, args.scanned)
             .with_context(|| format!("cannot preprocess {}", args.mesh.display()))?
@@ -66,7 +71,8 @@ pub fn run(_db: &Path, args: &Args) -> anyhow::Result<i32> {
         _ => sdf::io::write_sdf_path(&grid, &tmp),
     };
     written.with_context(|| format!("cannot write {}", tmp.display()))?;
-    std::fs::rename(&tmp, &args.out).with_context(|| format!("cannot write {}", args.out.display()))?;
+    std::fs::rename(&tmp, &args.out)
+        .with_context(|| format!("cannot write {}", args.out.display()))?;
     if args.json {
         super::output::json(&json!({
             "mesh": args.mesh.display().to_string(),

@@ -48,9 +48,9 @@ pub struct Args {
 pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     let store = Store::open(db, Access::Read)?;
     let r = store.read()?;
-    let o = r
-        .object(&args.key)?
-        .ok_or_else(|| anyhow!("no object {:?} in {}; `dexnet ls` lists the keys", args.key, db.display()))?;
+    let o = r.object(&args.key)?.ok_or_else(|| {
+        anyhow!("no object {:?} in {}; `dexnet ls` lists the keys", args.key, db.display())
+    })?;
     let stages = r.stages(&o.key)?;
     let s = &o.stats;
     let sdfs = r.sdfs()?;
@@ -108,7 +108,11 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         super::output::json(&doc)?;
         return Ok(0);
     }
-    let e = [s.bbox_max[0] - s.bbox_min[0], s.bbox_max[1] - s.bbox_min[1], s.bbox_max[2] - s.bbox_min[2]];
+    let e = [
+        s.bbox_max[0] - s.bbox_min[0],
+        s.bbox_max[1] - s.bbox_min[1],
+        s.bbox_max[2] - s.bbox_min[2],
+    ];
     let mut t = String::new();
     t.push_str(&format!("{}\n", o.key));
     t.push_str(&format!("  dataset     {}\n", o.dataset));
@@ -116,14 +120,22 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     if let Some(split) = &o.split {
         t.push_str(&format!("  split       {split}\n"));
     }
-    t.push_str(&format!("  source      {} ({}{})\n", o.source_path, o.source_format, if o.scanned { ", scanned" } else { "" }));
+    t.push_str(&format!(
+        "  source      {} ({}{})\n",
+        o.source_path,
+        o.source_format,
+        if o.scanned { ", scanned" } else { "" }
+    ));
     t.push_str(&format!(
         "  mesh        {} vertices, {} faces, {}\n",
         s.vertices,
         s.faces,
         if s.watertight { "watertight" } else { "open" }
     ));
-    t.push_str(&format!("  size        {:.4} x {:.4} x {:.4} m (scale {:.6})\n", e[0], e[1], e[2], o.scale));
+    t.push_str(&format!(
+        "  size        {:.4} x {:.4} x {:.4} m (scale {:.6})\n",
+        e[0], e[1], e[2], o.scale
+    ));
     t.push_str(&format!("  area        {:.6} m^2\n", s.area));
     if let Some(v) = s.volume {
         t.push_str(&format!("  volume      {v:.3e} m^3\n"));
@@ -146,7 +158,11 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         ));
     }
     if let Some(set) = &set {
-        t.push_str(&format!("  grasps      {} of {} wanted", set.grasps.len(), set.params.num_grasps));
+        t.push_str(&format!(
+            "  grasps      {} of {} wanted",
+            set.grasps.len(),
+            set.params.num_grasps
+        ));
         if let Some(why) = &set.shortfall {
             t.push_str(&format!(" ({why})"));
         }
@@ -156,7 +172,14 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         }
         for g in ranked.iter().take(args.top) {
             let f = |v: &serde_json::Value| {
-                v.as_array().map(|a| a.iter().map(|x| format!("{:+.4}", x.as_f64().unwrap_or(0.0))).collect::<Vec<_>>().join(" ")).unwrap_or_default()
+                v.as_array()
+                    .map(|a| {
+                        a.iter()
+                            .map(|x| format!("{:+.4}", x.as_f64().unwrap_or(0.0)))
+                            .collect::<Vec<_>>()
+                            .join(" ")
+                    })
+                    .unwrap_or_default()
             };
             t.push_str(&format!(
                 "    #{:<4} center [{}] axis [{}] width {:.4} m{}\n",
@@ -165,7 +188,8 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
                 f(&g["axis"]),
                 g["width"].as_f64().unwrap_or(0.0),
                 match g["pf"].as_f64() {
-                    Some(pf) => format!(" P_F {pf:.3} eps {:.4}", g["epsilon"].as_f64().unwrap_or(0.0)),
+                    Some(pf) =>
+                        format!(" P_F {pf:.3} eps {:.4}", g["epsilon"].as_f64().unwrap_or(0.0)),
                     None => String::new(),
                 }
             ));

@@ -44,26 +44,40 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
             if r.object(key)?.is_none() {
                 return Err(QueryError::NoObject { key: key.clone(), db: dbs }.into());
             }
-            let v = sim.embedding_of(key).ok_or_else(|| QueryError::NotIndexed { key: key.clone() })?.to_vec();
+            let v = sim
+                .embedding_of(key)
+                .ok_or_else(|| QueryError::NotIndexed { key: key.clone() })?
+                .to_vec();
             (key.clone(), v, Some(key.as_str()))
         }
         (None, Some(path)) => {
             let mesh = super::meshfile::canonical_mesh(path, args.scanned)?;
             let source = ModelSource::of_database(&r)?;
             if source.id != sim.record.model_id {
-                bail!("the similarity index of {dbs} was made with model {}, but the database's model is now {}: run `dexnet build`", sim.record.model_id, source.id);
+                bail!(
+                    "the similarity index of {dbs} was made with model {}, but the database's model is now {}: run `dexnet build`",
+                    sim.record.model_id,
+                    source.id
+                );
             }
             let mut embedder = Embedder::new(source.open()?);
-            let pooled = embedder.pooled_features(&mesh).with_context(|| format!("cannot embed {}", path.display()))?;
-            let v = sim.pca.project(&pooled).map_err(|e| anyhow!("cannot project {}: {e}", path.display()))?;
+            let pooled = embedder
+                .pooled_features(&mesh)
+                .with_context(|| format!("cannot embed {}", path.display()))?;
+            let v = sim
+                .pca
+                .project(&pooled)
+                .map_err(|e| anyhow!("cannot project {}: {e}", path.display()))?;
             (path.display().to_string(), v, None)
         }
         (None, None) => unreachable!("clap requires KEY or --mesh"),
     };
     let neighbors = sim.nearest(&r, &vector, args.k, exclude)?;
     if args.json {
-        let rows: Vec<_> =
-            neighbors.iter().map(|n| json!({"key": n.key, "category": n.category, "distance": n.distance})).collect();
+        let rows: Vec<_> = neighbors
+            .iter()
+            .map(|n| json!({"key": n.key, "category": n.category, "distance": n.distance}))
+            .collect();
         super::output::json(&json!({"query": query, "neighbors": rows}))?;
     } else {
         let mut t = format!("nearest to {query}:\n");

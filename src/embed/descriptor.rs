@@ -66,7 +66,8 @@ pub fn d2_with_rng(mesh: &TriMesh, bins: usize, pairs: usize, rng: &mut impl Rng
         Point3::from(a.coords * (1.0 - r1) + b.coords * (r1 * (1.0 - r2)) + c.coords * (r1 * r2))
     };
     let mut uniform = || rng.random::<Real>();
-    let dists: Vec<Real> = (0..pairs).map(|_| (sample(&mut uniform) - sample(&mut uniform)).norm()).collect();
+    let dists: Vec<Real> =
+        (0..pairs).map(|_| (sample(&mut uniform) - sample(&mut uniform)).norm()).collect();
     let mean = dists.iter().sum::<Real>() / pairs as Real;
     if mean.is_nan() || mean <= 0.0 {
         hist[0] = 1.0;
@@ -101,7 +102,10 @@ mod tests {
         let base = d2(&mesh, &D2Params::default());
         assert_eq!(base.len(), D2_BINS);
         assert!((base.iter().sum::<f32>() - 1.0).abs() < 1e-4);
-        let q = UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(Vector3::new(0.3, -0.5, 0.8)), 1.1);
+        let q = UnitQuaternion::from_axis_angle(
+            &nalgebra::Unit::new_normalize(Vector3::new(0.3, -0.5, 0.8)),
+            1.1,
+        );
         let moved = TriMesh::new(
             mesh.vertices.iter().map(|p| q * (p * 3.0) + Vector3::new(5.0, -1.0, 2.0)).collect(),
             mesh.faces.clone(),

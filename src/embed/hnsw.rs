@@ -125,11 +125,7 @@ impl Default for IndexParams {
     /// 160, which reaches recall@10 of 0.96 on 10,000 random 100-d Gaussians (a hard case: 0.75 at
     /// 100,000, where 0.95 needs about 1,100). `benches/hnsw.rs` prints the whole curve.
     fn default() -> Self {
-        IndexParams {
-            m: 16,
-            ef_construction: 200,
-            ef_search: 160,
-        }
+        IndexParams { m: 16, ef_construction: 200, ef_search: 160 }
     }
 }
 
@@ -142,11 +138,7 @@ pub enum IndexError {
     InvalidParams(String),
     /// A vector's length differs from the index dimension.
     #[error("vector for id {id} has {found} components but the index holds {expected}-d vectors")]
-    DimensionMismatch {
-        id: u64,
-        expected: usize,
-        found: usize,
-    },
+    DimensionMismatch { id: u64, expected: usize, found: usize },
     /// A vector has a NaN or infinite component.
     #[error("vector for id {0} has a NaN or infinite component; embeddings must be finite")]
     NonFinite(u64),
@@ -373,11 +365,7 @@ impl Flat {
     }
 
     fn links(&self, i: u32, layer: u8) -> &[u32] {
-        if layer == 0 {
-            self.links0(i)
-        } else {
-            self.links_upper(i, layer)
-        }
+        if layer == 0 { self.links0(i) } else { self.links_upper(i, layer) }
     }
 
     /// Lays out nodes from their levels, vectors and per-layer link lists (already checked); the
@@ -393,13 +381,11 @@ impl Flat {
         f.off0.reserve(levels.len());
         f.up_first = vec![0; levels.len()];
         for (i, node) in lists.iter().enumerate() {
-            f.links0
-                .extend_from_slice(node.first().map(Vec::as_slice).unwrap_or(&[]));
+            f.links0.extend_from_slice(node.first().map(Vec::as_slice).unwrap_or(&[]));
             f.off0.push(f.links0.len() as u32);
             f.up_first[i] = (f.up_off.len() - 1) as u32;
             for layer in 1..=levels[i] as usize {
-                f.upper
-                    .extend_from_slice(node.get(layer).map(Vec::as_slice).unwrap_or(&[]));
+                f.upper.extend_from_slice(node.get(layer).map(Vec::as_slice).unwrap_or(&[]));
                 f.up_off.push(f.upper.len() as u32);
             }
         }
@@ -544,9 +530,7 @@ impl Flat {
             let mut out: Vec<u64> = s.results.drain().collect();
             out.sort_unstable();
             out.truncate(k);
-            out.into_iter()
-                .map(|kk| (kk as u32, f32::from_bits((kk >> 32) as u32)))
-                .collect()
+            out.into_iter().map(|kk| (kk as u32, f32::from_bits((kk >> 32) as u32))).collect()
         })
     }
 }
@@ -655,10 +639,7 @@ fn check_params(dim: usize, p: &IndexParams) -> Result<(), IndexError> {
         return bad(format!("m {} is outside 2..={MAX_M}", p.m));
     }
     if p.ef_construction == 0 || p.ef_construction > u32::MAX as usize {
-        return bad(format!(
-            "ef_construction {} must be at least 1",
-            p.ef_construction
-        ));
+        return bad(format!("ef_construction {} must be at least 1", p.ef_construction));
     }
     if p.ef_search == 0 || p.ef_search > u32::MAX as usize {
         return bad(format!("ef_search {} must be at least 1", p.ef_search));
@@ -667,13 +648,7 @@ fn check_params(dim: usize, p: &IndexParams) -> Result<(), IndexError> {
 }
 
 fn new_graph(p: &IndexParams, expected: usize) -> Graph {
-    Hnsw::new(
-        p.m,
-        expected.clamp(1024, 1 << 20),
-        NB_LAYERS,
-        p.ef_construction,
-        EuclideanF32,
-    )
+    Hnsw::new(p.m, expected.clamp(1024, 1 << 20), NB_LAYERS, p.ef_construction, EuclideanF32)
 }
 
 impl Index {
@@ -742,11 +717,7 @@ impl Index {
 
     fn check_item(&self, id: u64, v: &[f32]) -> Result<(), IndexError> {
         if v.len() != self.dim {
-            return Err(IndexError::DimensionMismatch {
-                id,
-                expected: self.dim,
-                found: v.len(),
-            });
+            return Err(IndexError::DimensionMismatch { id, expected: self.dim, found: v.len() });
         }
         if !v.iter().all(|x| x.is_finite()) {
             return Err(IndexError::NonFinite(id));
@@ -869,14 +840,7 @@ impl Index {
     /// an `Err` (never a panic), and sizes are checked against the blob before allocating.
     pub fn from_bytes(b: &[u8]) -> Result<Index, IndexError> {
         let (flat, ids, nodes, params) = decode(b)?;
-        let index = Index {
-            dim: flat.dim,
-            params,
-            ids,
-            nodes,
-            graph: None,
-            flat: OnceLock::new(),
-        };
+        let index = Index { dim: flat.dim, params, ids, nodes, graph: None, flat: OnceLock::new() };
         let _ = index.flat.set(flat);
         Ok(index)
     }
@@ -946,19 +910,13 @@ impl<'a> Reader<'a> {
         Ok(self.take(1, what)?[0])
     }
     fn u16(&mut self, what: &str) -> Result<u16, IndexError> {
-        Ok(u16::from_le_bytes(
-            self.take(2, what)?.try_into().expect("2 bytes"),
-        ))
+        Ok(u16::from_le_bytes(self.take(2, what)?.try_into().expect("2 bytes")))
     }
     fn u32(&mut self, what: &str) -> Result<u32, IndexError> {
-        Ok(u32::from_le_bytes(
-            self.take(4, what)?.try_into().expect("4 bytes"),
-        ))
+        Ok(u32::from_le_bytes(self.take(4, what)?.try_into().expect("4 bytes")))
     }
     fn u64(&mut self, what: &str) -> Result<u64, IndexError> {
-        Ok(u64::from_le_bytes(
-            self.take(8, what)?.try_into().expect("8 bytes"),
-        ))
+        Ok(u64::from_le_bytes(self.take(8, what)?.try_into().expect("8 bytes")))
     }
     fn remaining(&self) -> usize {
         self.b.len() - self.pos
@@ -974,10 +932,7 @@ fn decode(b: &[u8]) -> Result<Decoded, IndexError> {
     }
     let version = u32::from_le_bytes(b[8..12].try_into().expect("4 bytes"));
     if version != FORMAT_VERSION {
-        return Err(IndexError::UnsupportedVersion {
-            found: version,
-            supported: FORMAT_VERSION,
-        });
+        return Err(IndexError::UnsupportedVersion { found: version, supported: FORMAT_VERSION });
     }
     if b.len() < HEADER_LEN + HASH_LEN {
         return Err(corrupt("truncated header"));
@@ -993,20 +948,14 @@ fn decode(b: &[u8]) -> Result<Decoded, IndexError> {
     let m = r.u32("header")? as usize;
     let ef_construction = r.u32("header")? as usize;
     let ef_search = r.u32("header")? as usize;
-    let params = IndexParams {
-        m,
-        ef_construction,
-        ef_search,
-    };
+    let params = IndexParams { m, ef_construction, ef_search };
     check_params(dim, &params).map_err(|e| corrupt(format!("header: {e}")))?;
     let n64 = r.u64("header")?;
     let entry = r.u32("header")?;
     let top = r.u8("header")?;
     let per_node = 8 + 1 + 4 * dim + 2;
     if n64 > MAX_ITEMS as u64
-        || (n64 as usize)
-            .checked_mul(per_node)
-            .is_none_or(|s| s > r.remaining())
+        || (n64 as usize).checked_mul(per_node).is_none_or(|s| s > r.remaining())
     {
         return Err(corrupt(format!("item count {n64} does not fit the blob")));
     }
@@ -1028,9 +977,7 @@ fn decode(b: &[u8]) -> Result<Decoded, IndexError> {
         return Err(corrupt("an empty index names an entry node"));
     }
     if n > 0 && levels.get(entry as usize) != Some(&top) {
-        return Err(corrupt(format!(
-            "entry node {entry} is not on the top layer {top}"
-        )));
+        return Err(corrupt(format!("entry node {entry} is not on the top layer {top}")));
     }
     if levels.iter().any(|&l| l > top) {
         return Err(corrupt("a node lies above the top layer"));
@@ -1041,10 +988,7 @@ fn decode(b: &[u8]) -> Result<Decoded, IndexError> {
         .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
         .collect();
     if let Some(pos) = vectors.iter().position(|x| !x.is_finite()) {
-        return Err(corrupt(format!(
-            "vector of node {} is not finite",
-            pos / dim
-        )));
+        return Err(corrupt(format!("vector of node {} is not finite", pos / dim)));
     }
     // Appends one list to `out`, checking its length and every node it names.
     let read_list =
@@ -1087,24 +1031,9 @@ fn decode(b: &[u8]) -> Result<Decoded, IndexError> {
         }
     }
     if r.remaining() != 0 {
-        return Err(corrupt(format!(
-            "{} unexpected bytes after the links",
-            r.remaining()
-        )));
+        return Err(corrupt(format!("{} unexpected bytes after the links", r.remaining())));
     }
-    let flat = Flat {
-        dim,
-        m,
-        vectors,
-        levels,
-        off0,
-        links0,
-        up_first,
-        up_off,
-        upper,
-        entry,
-        top,
-    };
+    let flat = Flat { dim, m, vectors, levels, off0, links0, up_first, up_off, upper, entry, top };
     Ok((flat, ids, nodes, params))
 }
 
@@ -1140,10 +1069,7 @@ fn write_rs_dump(flat: &Flat, p: &IndexParams, dir: &Path) -> std::io::Result<()
     g.write_all(&p.ef_construction.to_ne_bytes())?;
     g.write_all(&n.to_ne_bytes())?;
     g.write_all(&flat.dim.to_ne_bytes())?;
-    for name in [
-        std::any::type_name::<EuclideanF32>(),
-        std::any::type_name::<f32>(),
-    ] {
+    for name in [std::any::type_name::<EuclideanF32>(), std::any::type_name::<f32>()] {
         g.write_all(&name.len().to_ne_bytes())?;
         g.write_all(name.as_bytes())?;
     }
@@ -1161,11 +1087,7 @@ fn write_rs_dump(flat: &Flat, p: &IndexParams, dir: &Path) -> std::io::Result<()
             g.write_all(&rank[i as usize].to_ne_bytes())?;
             let v = flat.vector(i);
             for layer in 0..NB_LAYERS {
-                let links = if layer <= l {
-                    flat.links(i, layer as u8)
-                } else {
-                    &[]
-                };
+                let links = if layer <= l { flat.links(i, layer as u8) } else { &[] };
                 g.write_all(&links.len().to_ne_bytes())?;
                 for &nb in links {
                     g.write_all(&(nb as usize).to_ne_bytes())?;
@@ -1194,10 +1116,7 @@ fn write_rs_dump(flat: &Flat, p: &IndexParams, dir: &Path) -> std::io::Result<()
 /// Rebuilds a `hnsw_rs` graph holding exactly the snapshot's nodes and links.
 fn graph_from_flat(flat: &Flat, p: &IndexParams) -> Result<Graph, IndexError> {
     let rebuild = |e: &dyn std::fmt::Display| IndexError::Rebuild(e.to_string());
-    let dir = tempfile::Builder::new()
-        .prefix("dexnet-hnsw-")
-        .tempdir()
-        .map_err(|e| rebuild(&e))?;
+    let dir = tempfile::Builder::new().prefix("dexnet-hnsw-").tempdir().map_err(|e| rebuild(&e))?;
     write_rs_dump(flat, p, dir.path()).map_err(|e| rebuild(&e))?;
     // hnsw_rs ties the graph's lifetime to the loader (for its optional mmap); leaking the loader
     // is the safe way to get a 'static graph without mmap.
@@ -1250,9 +1169,7 @@ mod tests {
 
     fn data(seed: u64, n: usize, dim: usize) -> Vec<(u64, Vec<f32>)> {
         let mut r = Rng(seed);
-        (0..n)
-            .map(|i| (1000 + 7 * i as u64, r.vector(dim)))
-            .collect()
+        (0..n).map(|i| (1000 + 7 * i as u64, r.vector(dim))).collect()
     }
 
     fn brute(items: &[(u64, Vec<f32>)], q: &[f32], k: usize) -> Vec<(u64, f32)> {
@@ -1294,16 +1211,9 @@ mod tests {
             for scale in [1e-3f32, 1.0, 1e4] {
                 let a: Vec<f32> = r.vector(dim).iter().map(|x| x * scale).collect();
                 let b: Vec<f32> = r.vector(dim).iter().map(|x| x * scale).collect();
-                let exact: f64 = a
-                    .iter()
-                    .zip(&b)
-                    .map(|(x, y)| ((x - y) as f64).powi(2))
-                    .sum();
+                let exact: f64 = a.iter().zip(&b).map(|(x, y)| ((x - y) as f64).powi(2)).sum();
                 let lanes = l2_sq_lanes(&a, &b);
-                assert!(
-                    (lanes as f64 - exact).abs() <= 1e-5 * exact,
-                    "{dim}: {lanes} vs {exact}"
-                );
+                assert!((lanes as f64 - exact).abs() <= 1e-5 * exact, "{dim}: {lanes} vs {exact}");
                 assert_eq!(l2_sq(&a, &b).to_bits(), lanes.to_bits());
                 #[cfg(target_arch = "x86_64")]
                 {
@@ -1414,13 +1324,7 @@ mod tests {
         assert!(back.is_empty());
         back.insert(9, &[1.0; 8]).unwrap();
         back.insert(10, &[2.0; 8]).unwrap();
-        assert_eq!(
-            back.search(&[1.9; 8], 2)
-                .iter()
-                .map(|x| x.0)
-                .collect::<Vec<_>>(),
-            vec![10, 9]
-        );
+        assert_eq!(back.search(&[1.9; 8], 2).iter().map(|x| x.0).collect::<Vec<_>>(), vec![10, 9]);
     }
 
     #[test]
@@ -1429,36 +1333,20 @@ mod tests {
         index.insert(1, &[0.0, 1.0, 2.0, 3.0]).unwrap();
         assert!(matches!(
             index.insert(2, &[0.0; 3]),
-            Err(IndexError::DimensionMismatch {
-                id: 2,
-                expected: 4,
-                found: 3
-            })
+            Err(IndexError::DimensionMismatch { id: 2, expected: 4, found: 3 })
         ));
-        assert!(matches!(
-            index.insert(1, &[0.0; 4]),
-            Err(IndexError::DuplicateId(1))
-        ));
+        assert!(matches!(index.insert(1, &[0.0; 4]), Err(IndexError::DuplicateId(1))));
         assert!(matches!(
             index.insert(3, &[0.0, f32::NAN, 0.0, 0.0]),
             Err(IndexError::NonFinite(3))
         ));
         let batch = vec![(4, vec![0.0; 4]), (5, vec![1.0; 4]), (4, vec![2.0; 4])];
-        assert!(matches!(
-            index.insert_batch(&batch),
-            Err(IndexError::DuplicateId(4))
-        ));
+        assert!(matches!(index.insert_batch(&batch), Err(IndexError::DuplicateId(4))));
         assert_eq!(index.ids(), vec![1]);
         assert!(index.search(&[f32::NAN; 4], 1).is_empty());
         assert!(index.search(&[0.0; 5], 1).is_empty());
         assert!(matches!(
-            Index::try_new(
-                4,
-                IndexParams {
-                    m: 1,
-                    ..IndexParams::default()
-                }
-            ),
+            Index::try_new(4, IndexParams { m: 1, ..IndexParams::default() }),
             Err(IndexError::InvalidParams(_))
         ));
         assert!(matches!(
@@ -1481,10 +1369,7 @@ mod tests {
         }
         for _ in 0..200 {
             let len = (r.next_u64() % bytes.len() as u64) as usize;
-            assert!(
-                Index::from_bytes(&bytes[..len]).is_err(),
-                "truncation to {len} was accepted"
-            );
+            assert!(Index::from_bytes(&bytes[..len]).is_err(), "truncation to {len} was accepted");
         }
         let mut longer = bytes.clone();
         longer.push(0);
@@ -1494,10 +1379,7 @@ mod tests {
         newer[8] = 2;
         assert!(matches!(
             Index::from_bytes(&newer),
-            Err(IndexError::UnsupportedVersion {
-                found: 2,
-                supported: 1
-            })
+            Err(IndexError::UnsupportedVersion { found: 2, supported: 1 })
         ));
     }
 
@@ -1531,12 +1413,8 @@ mod tests {
         assert!(Index::from_bytes(&set(&bytes, levels, &[200])).is_err());
         // A duplicate id, a NaN component, a link out of range.
         assert!(
-            Index::from_bytes(&set(
-                &bytes,
-                HEADER_LEN + 8,
-                &bytes[HEADER_LEN..HEADER_LEN + 8]
-            ))
-            .is_err()
+            Index::from_bytes(&set(&bytes, HEADER_LEN + 8, &bytes[HEADER_LEN..HEADER_LEN + 8]))
+                .is_err()
         );
         let vectors = levels + 100;
         assert!(Index::from_bytes(&set(&bytes, vectors, &f32::NAN.to_le_bytes())).is_err());

@@ -15,8 +15,8 @@
 //! embedding ([`pca::Pca::project`]). Records of an embedding should name both
 //! [`model::CnnModel::id`] and [`pca::Pca::id`]. This module uses only `math` and `mesh`.
 
-pub mod hnsw;
 pub mod descriptor;
+pub mod hnsw;
 pub mod model;
 pub mod pca;
 pub mod render;

@@ -83,7 +83,10 @@ pub fn find_runtime() -> Result<PathBuf, ModelError> {
 }
 
 /// [`find_runtime`] with the environment variable's value and the search roots given.
-pub fn find_runtime_in(env_path: Option<PathBuf>, roots: &[PathBuf]) -> Result<PathBuf, ModelError> {
+pub fn find_runtime_in(
+    env_path: Option<PathBuf>,
+    roots: &[PathBuf],
+) -> Result<PathBuf, ModelError> {
     if let Some(p) = env_path
         && !p.as_os_str().is_empty()
     {
@@ -101,7 +104,8 @@ pub fn find_runtime_in(env_path: Option<PathBuf>, roots: &[PathBuf]) -> Result<P
             .map(|e| e.path())
             .filter(|p| {
                 p.file_name().and_then(|n| n.to_str()).is_some_and(|n| {
-                    n.strip_prefix(&prefix).is_some_and(|rest| rest.starts_with(suffix) || rest.starts_with('.'))
+                    n.strip_prefix(&prefix)
+                        .is_some_and(|rest| rest.starts_with(suffix) || rest.starts_with('.'))
                         && n.contains(suffix)
                 })
             })
@@ -169,8 +173,11 @@ impl CnnModel {
 
     /// Opens an ONNX file (e.g. from `--model PATH`); its name is the file stem.
     pub fn load(path: &Path) -> Result<CnnModel, ModelError> {
-        let bytes = std::fs::read(path).map_err(|source| ModelError::Read { path: path.to_path_buf(), source })?;
-        let name = path.file_stem().map_or_else(|| path.display().to_string(), |s| s.to_string_lossy().into_owned());
+        let bytes = std::fs::read(path)
+            .map_err(|source| ModelError::Read { path: path.to_path_buf(), source })?;
+        let name = path
+            .file_stem()
+            .map_or_else(|| path.display().to_string(), |s| s.to_string_lossy().into_owned());
         CnnModel::from_bytes(&bytes, &name)
     }
 
@@ -253,17 +260,26 @@ impl CnnModel {
     /// Per-view features, `[views, F]` row-major, for all views in one batch.
     pub fn view_features(&mut self, views: &Views) -> Result<Vec<f32>, ModelError> {
         if views.size != self.view_size {
-            return Err(ModelError::ViewSize { name: self.name.clone(), expected: self.view_size, found: views.size });
+            return Err(ModelError::ViewSize {
+                name: self.name.clone(),
+                expected: self.view_size,
+                found: views.size,
+            });
         }
         let count = views.pixels.len() / (views.size * views.size);
         let run = |reason: String| ModelError::Run { name: self.name.clone(), reason };
         if self.batch.is_some_and(|b| b != count) {
-            return Err(run(format!("it takes batches of {} views, not {count}", self.batch.unwrap_or(0))));
+            return Err(run(format!(
+                "it takes batches of {} views, not {count}",
+                self.batch.unwrap_or(0)
+            )));
         }
         let shape = [count, 1, views.size, views.size];
-        let input = TensorRef::from_array_view((shape, views.pixels.as_slice())).map_err(|e| run(e.to_string()))?;
+        let input = TensorRef::from_array_view((shape, views.pixels.as_slice()))
+            .map_err(|e| run(e.to_string()))?;
         let outputs = self.session.run(ort::inputs![input]).map_err(|e| run(e.to_string()))?;
-        let (oshape, data) = outputs[0].try_extract_tensor::<f32>().map_err(|e| run(e.to_string()))?;
+        let (oshape, data) =
+            outputs[0].try_extract_tensor::<f32>().map_err(|e| run(e.to_string()))?;
         if oshape.len() != 2 || oshape[0] != count as i64 || oshape[1] != self.feature_dim as i64 {
             return Err(run(format!("it returned shape {:?}", oshape.iter().collect::<Vec<_>>())));
         }
@@ -298,7 +314,8 @@ mod tests {
 
     #[test]
     fn missing_runtime_error_says_how_to_install() {
-        let err = find_runtime_in(None, &[std::env::temp_dir().join("no-such-dexnet-dir")]).unwrap_err();
+        let err =
+            find_runtime_in(None, &[std::env::temp_dir().join("no-such-dexnet-dir")]).unwrap_err();
         let msg = err.to_string();
         assert!(msg.contains("pip install --target .ort onnxruntime==1.31.1"), "{msg}");
         assert!(msg.contains("ORT_DYLIB_PATH"), "{msg}");
@@ -315,7 +332,8 @@ mod tests {
         let root = std::env::temp_dir().join(format!("dexnet-ort-search-{}", std::process::id()));
         let capi = root.join(".ort/onnxruntime/capi");
         std::fs::create_dir_all(&capi).unwrap();
-        let lib = format!("{}onnxruntime{}", std::env::consts::DLL_PREFIX, std::env::consts::DLL_SUFFIX);
+        let lib =
+            format!("{}onnxruntime{}", std::env::consts::DLL_PREFIX, std::env::consts::DLL_SUFFIX);
         std::fs::write(
             capi.join(format!(
                 "{}onnxruntime_providers_shared{}",
@@ -355,7 +373,8 @@ mod tests {
         };
         assert_eq!(model.view_size(), crate::embed::render::VIEW_SIZE);
         assert_eq!(model.feature_dim(), crate::embed::FEATURE_DIM);
-        let mesh = crate::embed::render::tests::icosphere(nalgebra::Point3::new(0.0, 0.0, 0.0), 0.05, 2);
+        let mesh =
+            crate::embed::render::tests::icosphere(nalgebra::Point3::new(0.0, 0.0, 0.0), 0.05, 2);
         let views = render_views(&mesh, &ViewParams::default());
         let a = model.view_features(&views).unwrap();
         assert_eq!(a.len(), NUM_VIEWS * model.feature_dim());
@@ -368,6 +387,9 @@ mod tests {
         let small = render_views(&mesh, &ViewParams { size: 16, ..ViewParams::default() });
         assert!(matches!(model.view_features(&small), Err(ModelError::ViewSize { .. })));
         // A file that is not ONNX is an error, not a panic.
-        assert!(matches!(CnnModel::from_bytes(b"not a model", "junk"), Err(ModelError::Invalid { .. })));
+        assert!(matches!(
+            CnnModel::from_bytes(b"not a model", "junk"),
+            Err(ModelError::Invalid { .. })
+        ));
     }
 }

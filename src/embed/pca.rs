@@ -48,13 +48,17 @@ pub enum PcaError {
     NoSamples,
     #[error("{len} values do not form rows of {dim}")]
     Ragged { len: usize, dim: usize },
-    #[error("feature vector has {found} values but the pca was fitted on {expected}; refit it for this model")]
+    #[error(
+        "feature vector has {found} values but the pca was fitted on {expected}; refit it for this model"
+    )]
     DimensionMismatch { expected: usize, found: usize },
     #[error("a feature value is not finite")]
     NonFinite,
     #[error("pca bytes are corrupt: {0}")]
     Corrupt(&'static str),
-    #[error("pca format version {found} is not supported (this build reads version {supported}); refit the pca")]
+    #[error(
+        "pca format version {found} is not supported (this build reads version {supported}); refit the pca"
+    )]
     Version { found: u32, supported: u32 },
 }
 
@@ -121,7 +125,14 @@ impl Pca {
             }
             variances[k] = var as f32;
         }
-        Ok(Pca { dim_in, dim_out, samples: n, mean: mean.iter().map(|&m| m as f32).collect(), variances, components })
+        Ok(Pca {
+            dim_in,
+            dim_out,
+            samples: n,
+            mean: mean.iter().map(|&m| m as f32).collect(),
+            variances,
+            components,
+        })
     }
 
     /// Number of components that exist (non-zero rows).
@@ -132,9 +143,13 @@ impl Pca {
     /// The `dim_out` coordinates of `features` (`dim_in` values).
     pub fn project(&self, features: &[f32]) -> Result<Vec<f32>, PcaError> {
         if features.len() != self.dim_in {
-            return Err(PcaError::DimensionMismatch { expected: self.dim_in, found: features.len() });
+            return Err(PcaError::DimensionMismatch {
+                expected: self.dim_in,
+                found: features.len(),
+            });
         }
-        let centred: Vec<f64> = features.iter().zip(&self.mean).map(|(&x, &m)| x as f64 - m as f64).collect();
+        let centred: Vec<f64> =
+            features.iter().zip(&self.mean).map(|(&x, &m)| x as f64 - m as f64).collect();
         Ok(self
             .components
             .chunks_exact(self.dim_in)
@@ -144,9 +159,11 @@ impl Pca {
 
     /// The byte form documented in the module docs.
     pub fn to_bytes(&self) -> Vec<u8> {
-        let mut out = Vec::with_capacity(20 + 4 * (self.dim_in + self.dim_out + self.components.len()));
+        let mut out =
+            Vec::with_capacity(20 + 4 * (self.dim_in + self.dim_out + self.components.len()));
         out.extend_from_slice(MAGIC);
-        for v in [PCA_FORMAT_VERSION, self.dim_in as u32, self.dim_out as u32, self.samples as u32] {
+        for v in [PCA_FORMAT_VERSION, self.dim_in as u32, self.dim_out as u32, self.samples as u32]
+        {
             out.extend_from_slice(&v.to_le_bytes());
         }
         for x in self.mean.iter().chain(&self.variances).chain(&self.components) {
@@ -170,11 +187,16 @@ impl Pca {
             .checked_mul(dim_in)
             .and_then(|c| c.checked_add(dim_in + dim_out))
             .ok_or(PcaError::Corrupt("dimensions overflow"))?;
-        if dim_in == 0 || bytes.len() - 20 != floats.checked_mul(4).ok_or(PcaError::Corrupt("dimensions overflow"))? {
+        if dim_in == 0
+            || bytes.len() - 20
+                != floats.checked_mul(4).ok_or(PcaError::Corrupt("dimensions overflow"))?
+        {
             return Err(PcaError::Corrupt("length does not match the dimensions"));
         }
-        let vals: Vec<f32> =
-            bytes[20..].chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().expect("four bytes"))).collect();
+        let vals: Vec<f32> = bytes[20..]
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes(c.try_into().expect("four bytes")))
+            .collect();
         if vals.iter().any(|x| !x.is_finite()) {
             return Err(PcaError::Corrupt("non-finite value"));
         }
@@ -208,7 +230,11 @@ mod tests {
     /// embedded in R^6 (the last coordinate is constant) and pseudo-random a, b, c.
     fn synthetic() -> (Vec<f32>, [[f64; 6]; 3]) {
         let s = 1.0 / 2f64.sqrt();
-        let axes = [[s, s, 0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.6, 0.8, 0.0, 0.0], [s, -s, 0.0, 0.0, 0.0, 0.0]];
+        let axes = [
+            [s, s, 0.0, 0.0, 0.0, 0.0],
+            [0.0, 0.0, 0.6, 0.8, 0.0, 0.0],
+            [s, -s, 0.0, 0.0, 0.0, 0.0],
+        ];
         let scales = [3.0, 1.0, 0.1];
         let mut state = 0x9e37_79b9_7f4a_7c15u64;
         let mut unit = || {
@@ -304,7 +330,10 @@ mod tests {
         let mut huge = bytes.clone();
         huge[12..16].copy_from_slice(&u32::MAX.to_le_bytes());
         assert!(Pca::from_bytes(&huge).is_err());
-        assert_eq!(pca.project(&[0.0; 5]), Err(PcaError::DimensionMismatch { expected: 6, found: 5 }));
+        assert_eq!(
+            pca.project(&[0.0; 5]),
+            Err(PcaError::DimensionMismatch { expected: 6, found: 5 })
+        );
         assert_eq!(Pca::fit(&[], 6, 5), Err(PcaError::NoSamples));
         assert_eq!(Pca::fit(&[1.0; 7], 6, 5), Err(PcaError::Ragged { len: 7, dim: 6 }));
     }

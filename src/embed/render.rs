@@ -205,8 +205,9 @@ impl RayBvh {
     /// Builds the hierarchy over the faces of `mesh` with a binned surface-area heuristic. The
     /// build is sequential and its ties are broken by index, so the tree depends only on the mesh.
     pub fn new(mesh: &TriMesh) -> RayBvh {
-        let src: Vec<[[f32; 3]; 3]> =
-            (0..mesh.faces.len()).map(|f| mesh.triangle(f).map(|p| [p.x as f32, p.y as f32, p.z as f32])).collect();
+        let src: Vec<[[f32; 3]; 3]> = (0..mesh.faces.len())
+            .map(|f| mesh.triangle(f).map(|p| [p.x as f32, p.y as f32, p.z as f32]))
+            .collect();
         let mut items: Vec<Item> = src
             .iter()
             .enumerate()
@@ -270,7 +271,12 @@ impl RayBvh {
     }
 
     /// [`RayBvh::cast`] with a caller-owned traversal stack, so casting many rays allocates once.
-    pub fn cast_with(&self, origin: &Point3<f64>, dir: &Vector3<f64>, stack: &mut Vec<u32>) -> Option<f64> {
+    pub fn cast_with(
+        &self,
+        origin: &Point3<f64>,
+        dir: &Vector3<f64>,
+        stack: &mut Vec<u32>,
+    ) -> Option<f64> {
         if self.nodes.is_empty() {
             return None;
         }
@@ -302,7 +308,8 @@ impl RayBvh {
             let tl = slab(&self.nodes[left as usize], &o, &inv);
             let tr = slab(&self.nodes[right as usize], &o, &inv);
             // Push the farther child first so the nearer is searched first and tightens `best`.
-            let (near, far, tnear, tfar) = if tl <= tr { (left, right, tl, tr) } else { (right, left, tr, tl) };
+            let (near, far, tnear, tfar) =
+                if tl <= tr { (left, right, tl, tr) } else { (right, left, tr, tl) };
             if tfar < best {
                 stack.push(far);
             }
@@ -374,7 +381,9 @@ fn sah_split(items: &mut [Item], clo: &[f32; 3], chi: &[f32; 3]) -> Option<usize
         return None;
     }
     let ext = chi[axis] - clo[axis];
-    let is_left = |it: &Item| (((it.centroid[axis] - clo[axis]) / ext * BINS as f32) as usize).min(BINS - 1) < boundary;
+    let is_left = |it: &Item| {
+        (((it.centroid[axis] - clo[axis]) / ext * BINS as f32) as usize).min(BINS - 1) < boundary
+    };
     // An in-place partition; it depends only on the item order, so the tree stays a function of
     // the input alone.
     let (mut i, mut j) = (0, items.len());
@@ -479,11 +488,22 @@ pub(crate) mod tests {
         let s = (params.fov_deg.to_radians() / 2.0).tan();
         let n = params.size as f64;
         cam.obj_from_cam
-            * Vector3::new(s * (2.0 * (u as f64 + 0.5) / n - 1.0), s * (1.0 - 2.0 * (v as f64 + 0.5) / n), -1.0)
+            * Vector3::new(
+                s * (2.0 * (u as f64 + 0.5) / n - 1.0),
+                s * (1.0 - 2.0 * (v as f64 + 0.5) / n),
+                -1.0,
+            )
     }
 
     /// Analytic z-depth where the pixel's ray meets the sphere, for a camera looking at its centre.
-    fn sphere_depth(cam: &Camera, params: &ViewParams, center: Point3<f64>, r: f64, v: usize, u: usize) -> f64 {
+    fn sphere_depth(
+        cam: &Camera,
+        params: &ViewParams,
+        center: Point3<f64>,
+        r: f64,
+        v: usize,
+        u: usize,
+    ) -> f64 {
         let d = ray_dir(cam, params, v, u);
         // |o + t d - c|^2 = r^2, nearest root.
         let oc = cam.eye_obj - center;
@@ -511,14 +531,19 @@ pub(crate) mod tests {
             assert_relative_eq!((cam.eye_obj - c) / radius, dir, epsilon = 1e-12);
         }
         // Every direction is distinct, and the polar angles form the five documented rings.
-        let mut polar: Vec<i64> =
-            cams[..25].iter().map(|cam| ((cam.eye_obj - c).normalize().z.acos().to_degrees()).round() as i64).collect();
+        let mut polar: Vec<i64> = cams[..25]
+            .iter()
+            .map(|cam| ((cam.eye_obj - c).normalize().z.acos().to_degrees()).round() as i64)
+            .collect();
         polar.sort();
         polar.dedup();
         assert_eq!(polar, vec![18, 54, 90, 126, 162]);
         for a in 0..25 {
             for b in 0..a {
-                assert!((cams[a].eye_obj - cams[b].eye_obj).norm() > 0.5, "views {a} and {b} coincide");
+                assert!(
+                    (cams[a].eye_obj - cams[b].eye_obj).norm() > 0.5,
+                    "views {a} and {b} coincide"
+                );
             }
         }
     }
@@ -539,7 +564,9 @@ pub(crate) mod tests {
             let depth = render_depth(&bvh, cam, &params);
             // The four centre pixels see the sphere almost head on, at the analytic depth, which
             // is close to radius - r.
-            for (v, u) in [(n / 2 - 1, n / 2 - 1), (n / 2 - 1, n / 2), (n / 2, n / 2 - 1), (n / 2, n / 2)] {
+            for (v, u) in
+                [(n / 2 - 1, n / 2 - 1), (n / 2 - 1, n / 2), (n / 2, n / 2 - 1), (n / 2, n / 2)]
+            {
                 let z = depth[v * n + u];
                 assert_relative_eq!(z, sphere_depth(cam, &params, center, r, v, u), epsilon = tol);
                 assert_relative_eq!(z, cam.radius - r, epsilon = 0.02 * r);
@@ -566,7 +593,9 @@ pub(crate) mod tests {
                     // The square's symmetries (transpose, quarter turn, mirror, anti-transpose)
                     // map the image onto itself wherever the polygon follows the sphere closely.
                     if tight {
-                        for (sv, su) in [(u, v), (n - 1 - u, v), (v, n - 1 - u), (n - 1 - u, n - 1 - v)] {
+                        for (sv, su) in
+                            [(u, v), (n - 1 - u, v), (v, n - 1 - u), (n - 1 - u, n - 1 - v)]
+                        {
                             assert_relative_eq!(z, depth[sv * n + su], epsilon = 2.0 * tol);
                         }
                     }
@@ -596,7 +625,11 @@ pub(crate) mod tests {
         let o = Point3::new(1.0, 0.5, 0.7);
         for k in 0..200 {
             let a = k as f64 * 0.1;
-            let target = Point3::new(0.2 + 0.35 * a.cos(), 0.35 * (1.3 * a).sin(), -0.1 + 0.3 * (0.7 * a).cos());
+            let target = Point3::new(
+                0.2 + 0.35 * a.cos(),
+                0.35 * (1.3 * a).sin(),
+                -0.1 + 0.3 * (0.7 * a).cos(),
+            );
             let d = target - o;
             let brute = (0..mesh.faces.len())
                 .filter_map(|f| {
@@ -625,7 +658,8 @@ pub(crate) mod tests {
         let c = a.view(0)[(VIEW_SIZE / 2) * VIEW_SIZE + VIEW_SIZE / 2];
         assert_relative_eq!(c, 0.75, epsilon = 5e-3);
         // Scale invariance: the same sphere ten times larger gives the same images.
-        let big = TriMesh::new(mesh.vertices.iter().map(|p| p * 10.0).collect(), mesh.faces.clone());
+        let big =
+            TriMesh::new(mesh.vertices.iter().map(|p| p * 10.0).collect(), mesh.faces.clone());
         let c = render_views(&big, &ViewParams::default());
         for (x, y) in a.pixels.iter().zip(&c.pixels) {
             assert!((x - y).abs() < 1e-4);

@@ -34,7 +34,10 @@ use std::path::Path;
 
 use super::hdf5::H5File;
 use super::obj::write_obj;
-use super::{ExportError, ExportObject, ExportOptions, approach_direction, key_path, slash_path, unit_axis, write_file};
+use super::{
+    ExportError, ExportObject, ExportOptions, approach_direction, key_path, slash_path, unit_axis,
+    write_file,
+};
 use crate::math::{Real, Vector3};
 use crate::mesh::TriMesh;
 
@@ -75,7 +78,8 @@ pub fn center_of_mass(mesh: &TriMesh) -> [Real; 3] {
     } else if area > 0.0 {
         area_moment / area
     } else if !mesh.vertices.is_empty() {
-        mesh.vertices.iter().fold(Vector3::zeros(), |s, p| s + p.coords) / mesh.vertices.len() as Real
+        mesh.vertices.iter().fold(Vector3::zeros(), |s, p| s + p.coords)
+            / mesh.vertices.len() as Real
     } else {
         Vector3::zeros()
     };
@@ -83,27 +87,45 @@ pub fn center_of_mass(mesh: &TriMesh) -> [Real; 3] {
 }
 
 /// Writes one object's ACRONYM `.h5` to `w`; `mesh_file` is what `object/file` names.
-pub fn write_acronym_h5(object: &ExportObject, mesh_file: &str, opts: &ExportOptions, w: &mut impl Write) -> Result<(), ExportError> {
+pub fn write_acronym_h5(
+    object: &ExportObject,
+    mesh_file: &str,
+    opts: &ExportOptions,
+    w: &mut impl Write,
+) -> Result<(), ExportError> {
     let n = object.grasps.len();
     let mut transforms = Vec::with_capacity(16 * n);
     for g in &object.grasps {
         let axis = unit_axis(&object.key, g)?;
         transforms.extend_from_slice(&gripper_pose(&Vector3::from(g.center), &axis));
     }
-    let success: Vec<i64> = object.grasps.iter().map(|g| g.pf.is_some_and(|p| p >= opts.pf_threshold) as i64).collect();
+    let success: Vec<i64> =
+        object.grasps.iter().map(|g| g.pf.is_some_and(|p| p >= opts.pf_threshold) as i64).collect();
     let mut f = H5File::new();
     f.f64("grasps/transforms", &[n, 4, 4], &transforms);
     f.i64("grasps/qualities/flex/object_in_gripper", &[n], &success);
-    let q = |get: &dyn Fn(&super::ExportGrasp) -> Option<f64>| object.grasps.iter().map(|g| get(g).unwrap_or(f64::NAN)).collect::<Vec<_>>();
-    let c = |get: &dyn Fn(&super::ExportGrasp) -> Option<u32>| object.grasps.iter().map(|g| get(g).map_or(-1, i64::from)).collect::<Vec<_>>();
+    let q = |get: &dyn Fn(&super::ExportGrasp) -> Option<f64>| {
+        object.grasps.iter().map(|g| get(g).unwrap_or(f64::NAN)).collect::<Vec<_>>()
+    };
+    let c = |get: &dyn Fn(&super::ExportGrasp) -> Option<u32>| {
+        object.grasps.iter().map(|g| get(g).map_or(-1, i64::from)).collect::<Vec<_>>()
+    };
     f.f64("grasps/qualities/dexnet/pf", &[n], &q(&|g| g.pf));
     f.f64("grasps/qualities/dexnet/epsilon", &[n], &q(&|g| g.epsilon));
     f.i64("grasps/qualities/dexnet/successes", &[n], &c(&|g| g.successes));
     f.i64("grasps/qualities/dexnet/samples", &[n], &c(&|g| g.samples));
     f.scalar_f64("grasps/qualities/dexnet/pf_threshold", opts.pf_threshold);
-    f.i64("grasps/dexnet/grasp_id", &[n], &object.grasps.iter().map(|g| g.id as i64).collect::<Vec<_>>());
+    f.i64(
+        "grasps/dexnet/grasp_id",
+        &[n],
+        &object.grasps.iter().map(|g| g.id as i64).collect::<Vec<_>>(),
+    );
     f.f64("grasps/dexnet/width", &[n], &object.grasps.iter().map(|g| g.width).collect::<Vec<_>>());
-    f.f64("grasps/dexnet/contacts", &[n, 2, 3], &object.grasps.iter().flat_map(|g| g.contacts.into_iter().flatten()).collect::<Vec<_>>());
+    f.f64(
+        "grasps/dexnet/contacts",
+        &[n, 2, 3],
+        &object.grasps.iter().flat_map(|g| g.contacts.into_iter().flatten()).collect::<Vec<_>>(),
+    );
     f.string("object/file", mesh_file);
     f.scalar_f64("object/scale", 1.0);
     f.f64("object/com", &[3], &center_of_mass(&object.mesh));
@@ -180,7 +202,9 @@ mod tests {
             vec![[0, 1, 2]],
         );
         let c = center_of_mass(&tri);
-        assert!((c[0] - 1.0).abs() < 1e-12 && (c[1] - 1.0).abs() < 1e-12 && (c[2] - 1.0).abs() < 1e-12);
+        assert!(
+            (c[0] - 1.0).abs() < 1e-12 && (c[1] - 1.0).abs() < 1e-12 && (c[2] - 1.0).abs() < 1e-12
+        );
         assert_eq!(center_of_mass(&TriMesh::default()), [0.0; 3]);
     }
 
@@ -197,8 +221,16 @@ mod tests {
         let b = tempfile::tempdir().unwrap();
         write_acronym_dir(&objects, &ExportOptions::default(), a.path()).unwrap();
         write_acronym_dir(&objects, &ExportOptions::default(), b.path()).unwrap();
-        for rel in ["grasps/psb/12\"9,8.h5", "meshes/psb/12\"9,8.obj", "grasps/ycb/box.h5", "grasps/flat/empty.h5"] {
-            assert_eq!(std::fs::read(a.path().join(rel)).unwrap(), std::fs::read(b.path().join(rel)).unwrap());
+        for rel in [
+            "grasps/psb/12\"9,8.h5",
+            "meshes/psb/12\"9,8.obj",
+            "grasps/ycb/box.h5",
+            "grasps/flat/empty.h5",
+        ] {
+            assert_eq!(
+                std::fs::read(a.path().join(rel)).unwrap(),
+                std::fs::read(b.path().join(rel)).unwrap()
+            );
         }
     }
 
@@ -208,11 +240,17 @@ mod tests {
         let opts = ExportOptions { gripper_width: 0.1, pf_threshold: 0.4 };
         let dir = tempfile::tempdir().unwrap();
         write_acronym_dir(&objects, &opts, dir.path()).unwrap();
-        let Some(doc) = testdata::check_exports(&["--acronym".as_ref(), dir.path().as_os_str()]) else { return };
+        let Some(doc) = testdata::check_exports(&["--acronym".as_ref(), dir.path().as_os_str()])
+        else {
+            return;
+        };
         for o in &objects {
             let rel = slash_path(&Path::new("grasps").join(key_path(&o.key, "h5").unwrap()));
             let d = &doc["acronym"][dir.path().to_str().unwrap()][rel.as_str()];
-            assert_eq!(d["object_file"], slash_path(&Path::new("meshes").join(key_path(&o.key, "obj").unwrap())).as_str());
+            assert_eq!(
+                d["object_file"],
+                slash_path(&Path::new("meshes").join(key_path(&o.key, "obj").unwrap())).as_str()
+            );
             assert_eq!(bits(&d["object_scale"]), 1.0);
             assert_eq!(d["gripper_type"], "panda");
             assert_eq!(d["key"], o.key.as_str());
@@ -223,20 +261,29 @@ mod tests {
             assert_eq!(com, want);
             // trimesh's own centre of mass, when trimesh is installed (the meshes are watertight).
             if d["mesh_reader"] == "trimesh" {
-                let trimesh_com: Vec<f64> = d["mesh_center_mass"].as_array().unwrap().iter().map(bits).collect();
+                let trimesh_com: Vec<f64> =
+                    d["mesh_center_mass"].as_array().unwrap().iter().map(bits).collect();
                 for k in 0..3 {
                     assert!((trimesh_com[k] - want[k]).abs() < 1e-12);
                 }
             }
-            let success: Vec<i64> = d["success"].as_array().unwrap().iter().map(|v| v.as_i64().unwrap()).collect();
-            assert_eq!(success, o.grasps.iter().map(|g| g.pf.is_some_and(|p| p >= 0.4) as i64).collect::<Vec<_>>());
+            let success: Vec<i64> =
+                d["success"].as_array().unwrap().iter().map(|v| v.as_i64().unwrap()).collect();
+            assert_eq!(
+                success,
+                o.grasps.iter().map(|g| g.pf.is_some_and(|p| p >= 0.4) as i64).collect::<Vec<_>>()
+            );
             let pf: Vec<f64> = d["pf"].as_array().unwrap().iter().map(bits).collect();
             for (p, g) in pf.iter().zip(&o.grasps) {
                 assert!(Some(*p) == g.pf || p.is_nan() && g.pf.is_none());
             }
             for (k, g) in d["grasps"].as_array().unwrap().iter().zip(&o.grasps) {
-                assert!((bits(&k["det"]) - 1.0).abs() < 1e-12 && bits(&k["orthonormal_error"]) < 1e-12);
-                let v = |name: &str| Vector3::from_iterator(k[name].as_array().unwrap().iter().map(bits));
+                assert!(
+                    (bits(&k["det"]) - 1.0).abs() < 1e-12 && bits(&k["orthonormal_error"]) < 1e-12
+                );
+                let v = |name: &str| {
+                    Vector3::from_iterator(k[name].as_array().unwrap().iter().map(bits))
+                };
                 assert!((v("closing") - Vector3::from(g.axis)).norm() < 1e-12);
                 let c = Vector3::from(g.center);
                 assert!((v("fingertip_center") - c).norm() < 1e-12 * (1.0 + c.norm()));

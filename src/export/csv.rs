@@ -107,7 +107,10 @@ impl<W: Write> CsvWriter<W> {
 }
 
 /// Writes the whole table for `objects` to `w`.
-pub fn write_csv<'a, W: Write>(objects: impl IntoIterator<Item = &'a ExportObject>, w: &mut W) -> io::Result<()> {
+pub fn write_csv<'a, W: Write>(
+    objects: impl IntoIterator<Item = &'a ExportObject>,
+    w: &mut W,
+) -> io::Result<()> {
     let mut csv = CsvWriter::new(w)?;
     for o in objects {
         csv.write_object(o)?;
@@ -165,7 +168,10 @@ mod tests {
         push_text(&mut s, "say \"hi\"");
         push_text(&mut s, "two\nlines");
         push_text(&mut s, "cr\r");
-        assert_eq!(String::from_utf8(s).unwrap(), "plain\"a,b\"\"say \"\"hi\"\"\"\"two\nlines\"\"cr\r\"");
+        assert_eq!(
+            String::from_utf8(s).unwrap(),
+            "plain\"a,b\"\"say \"\"hi\"\"\"\"two\nlines\"\"cr\r\""
+        );
     }
 
     #[test]
@@ -198,11 +204,15 @@ mod tests {
         let mut big = testdata::objects();
         big[0].category = Some("x".into());
         let g = big[0].grasps.pop().unwrap();
-        big[0].grasps = (0..5000).map(|i| crate::export::ExportGrasp { id: i, ..clone(&g) }).collect();
+        big[0].grasps =
+            (0..5000).map(|i| crate::export::ExportGrasp { id: i, ..clone(&g) }).collect();
         let text = String::from_utf8(bytes(&big)).unwrap();
         assert_eq!(text.lines().count(), 1 + 5000 + 1);
         for (i, line) in text.split('\n').skip(2).take(4999).enumerate() {
-            assert!(line.starts_with(&format!("\"psb/12\"\"9,8\",x,{},0.30000000000000004,", i + 1)), "{line}");
+            assert!(
+                line.starts_with(&format!("\"psb/12\"\"9,8\",x,{},0.30000000000000004,", i + 1)),
+                "{line}"
+            );
         }
     }
 
@@ -216,11 +226,23 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("g.csv");
         std::fs::write(&path, bytes(&objects)).unwrap();
-        let Some(doc) = testdata::check_exports(&["--csv".as_ref(), path.as_os_str()]) else { return };
+        let Some(doc) = testdata::check_exports(&["--csv".as_ref(), path.as_os_str()]) else {
+            return;
+        };
         let t = &doc["csv"][path.to_str().unwrap()];
         let dtypes = &t["dtypes"];
         assert_eq!(dtypes["grasp_id"], "int64");
-        for c in ["center_x", "axis_z", "width", "contact2_y", "normal1_x", "pf", "epsilon", "successes", "samples"] {
+        for c in [
+            "center_x",
+            "axis_z",
+            "width",
+            "contact2_y",
+            "normal1_x",
+            "pf",
+            "epsilon",
+            "successes",
+            "samples",
+        ] {
             assert_eq!(dtypes[c], "float64", "{c}");
         }
         let rows = t["rows_round_trip"].as_array().unwrap();
@@ -232,9 +254,25 @@ mod tests {
             assert_eq!(row["category"].as_str(), o.category.as_deref());
             assert_eq!(row["grasp_id"], g.id);
             let want = [
-                g.center[0], g.center[1], g.center[2], g.axis[0], g.axis[1], g.axis[2], g.width,
-                g.contacts[0][0], g.contacts[0][1], g.contacts[0][2], g.contacts[1][0], g.contacts[1][1], g.contacts[1][2],
-                g.normals[0][0], g.normals[0][1], g.normals[0][2], g.normals[1][0], g.normals[1][1], g.normals[1][2],
+                g.center[0],
+                g.center[1],
+                g.center[2],
+                g.axis[0],
+                g.axis[1],
+                g.axis[2],
+                g.width,
+                g.contacts[0][0],
+                g.contacts[0][1],
+                g.contacts[0][2],
+                g.contacts[1][0],
+                g.contacts[1][1],
+                g.contacts[1][2],
+                g.normals[0][0],
+                g.normals[0][1],
+                g.normals[0][2],
+                g.normals[1][0],
+                g.normals[1][1],
+                g.normals[1][2],
             ];
             let names = HEADER.split(',').skip(3).take(19);
             for (name, w) in names.zip(want) {

@@ -20,7 +20,10 @@ use std::io::Write;
 use std::path::Path;
 
 use super::npy;
-use super::{ExportError, ExportObject, ExportOptions, approach_direction, key_path, slash_path, unit_axis, write_file};
+use super::{
+    ExportError, ExportObject, ExportOptions, approach_direction, key_path, slash_path, unit_axis,
+    write_file,
+};
 use crate::math::{Real, Vector3};
 
 /// Jaw opening beyond the contact distance: 5 mm each side, so the fingers close onto the
@@ -41,7 +44,11 @@ pub fn rotation(center: &Vector3, axis: &Vector3) -> [Real; 9] {
 }
 
 /// The object's N x 17 rows, flattened row-major.
-pub fn rows(object: &ExportObject, object_id: u32, opts: &ExportOptions) -> Result<Vec<f64>, ExportError> {
+pub fn rows(
+    object: &ExportObject,
+    object_id: u32,
+    opts: &ExportOptions,
+) -> Result<Vec<f64>, ExportError> {
     let mut out = Vec::with_capacity(object.grasps.len() * 17);
     for g in &object.grasps {
         let axis = unit_axis(&object.key, g)?;
@@ -58,7 +65,12 @@ pub fn rows(object: &ExportObject, object_id: u32, opts: &ExportOptions) -> Resu
 }
 
 /// Writes one object's `.npy` to `w`.
-pub fn write_graspnet_npy(object: &ExportObject, object_id: u32, opts: &ExportOptions, w: &mut impl Write) -> Result<(), ExportError> {
+pub fn write_graspnet_npy(
+    object: &ExportObject,
+    object_id: u32,
+    opts: &ExportOptions,
+    w: &mut impl Write,
+) -> Result<(), ExportError> {
     let rows = rows(object, object_id, opts)?;
     w.write_all(&npy::array(&[object.grasps.len(), 17], &rows))?;
     Ok(())
@@ -124,7 +136,10 @@ mod tests {
         assert_eq!(bytes(&objects[0]), bytes(&objects[0]));
         let mut bad = testdata::objects();
         bad[0].grasps[1].axis = [0.0; 3];
-        assert!(matches!(rows(&bad[0], 0, &ExportOptions::default()), Err(ExportError::BadAxis { id: 3, .. })));
+        assert!(matches!(
+            rows(&bad[0], 0, &ExportOptions::default()),
+            Err(ExportError::BadAxis { id: 3, .. })
+        ));
     }
 
     #[test]
@@ -132,7 +147,10 @@ mod tests {
         let objects = testdata::objects();
         let dir = tempfile::tempdir().unwrap();
         write_graspnet_dir(&objects, &ExportOptions::default(), dir.path()).unwrap();
-        let Some(doc) = testdata::check_exports(&["--graspnet".as_ref(), dir.path().as_os_str()]) else { return };
+        let Some(doc) = testdata::check_exports(&["--graspnet".as_ref(), dir.path().as_os_str()])
+        else {
+            return;
+        };
         let g = &doc["graspnet"][dir.path().to_str().unwrap()];
         let index = g["index"].as_array().unwrap();
         assert_eq!(index.len(), 3);
@@ -147,7 +165,9 @@ mod tests {
             assert_eq!(got, rows(o, i as u32, &ExportOptions::default()).unwrap());
             for (k, grasp) in a["grasps"].as_array().unwrap().iter().enumerate() {
                 // graspnetAPI's accessors: rotation from the row, closing direction its column 1.
-                assert!(bits(&grasp["det"]) > 1.0 - 1e-12 && bits(&grasp["orthonormal_error"]) < 1e-12);
+                assert!(
+                    bits(&grasp["det"]) > 1.0 - 1e-12 && bits(&grasp["orthonormal_error"]) < 1e-12
+                );
                 let y: Vec<f64> = grasp["closing"].as_array().unwrap().iter().map(bits).collect();
                 for (u, v) in y.iter().zip(o.grasps[k].axis) {
                     assert!((u - v).abs() < 1e-12);

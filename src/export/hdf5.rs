@@ -53,7 +53,11 @@ impl Dtype {
         match self {
             Dtype::F64 | Dtype::F32 => {
                 let (size, sign, exp_loc, exp_size, mant_size, bias): (u32, u8, u8, u8, u8, u32) =
-                    if self == Dtype::F64 { (8, 63, 52, 11, 52, 1023) } else { (4, 31, 23, 8, 23, 127) };
+                    if self == Dtype::F64 {
+                        (8, 63, 52, 11, 52, 1023)
+                    } else {
+                        (4, 31, 23, 8, 23, 127)
+                    };
                 m.push(0x10 | 1); // version 1, class 1 floating point
                 m.extend_from_slice(&[0x20, sign, 0]); // little endian, implied-msb mantissa
                 m.extend_from_slice(&size.to_le_bytes());
@@ -116,7 +120,8 @@ impl H5File {
         let name = parts.pop().expect("dataset path");
         let mut g = &mut self.root;
         for p in parts {
-            let node = g.children.entry(p.to_owned()).or_insert_with(|| Node::Group(Group::default()));
+            let node =
+                g.children.entry(p.to_owned()).or_insert_with(|| Node::Group(Group::default()));
             g = match node {
                 Node::Group(g) => g,
                 Node::Dataset(_) => panic!("{p} in {path} is a dataset"),
@@ -127,13 +132,23 @@ impl H5File {
         assert!(old.is_none(), "{path} written twice");
     }
 
-    fn array<T: Copy>(&mut self, path: &str, dtype: Dtype, shape: &[usize], data: &[T], put: impl Fn(T, &mut Vec<u8>)) {
+    fn array<T: Copy>(
+        &mut self,
+        path: &str,
+        dtype: Dtype,
+        shape: &[usize],
+        data: &[T],
+        put: impl Fn(T, &mut Vec<u8>),
+    ) {
         assert_eq!(shape.iter().product::<usize>(), data.len(), "{path}: shape and data disagree");
         let mut bytes = Vec::with_capacity(std::mem::size_of_val(data));
         for &v in data {
             put(v, &mut bytes);
         }
-        self.insert(path, Dataset { dtype, shape: Some(shape.iter().map(|&n| n as u64).collect()), data: bytes });
+        self.insert(
+            path,
+            Dataset { dtype, shape: Some(shape.iter().map(|&n| n as u64).collect()), data: bytes },
+        );
     }
 
     pub fn f64(&mut self, path: &str, shape: &[usize], data: &[f64]) {
@@ -154,7 +169,10 @@ impl H5File {
 
     /// A scalar float64 dataset (h5py: `f[path][()]` is a Python float).
     pub fn scalar_f64(&mut self, path: &str, v: f64) {
-        self.insert(path, Dataset { dtype: Dtype::F64, shape: None, data: v.to_le_bytes().to_vec() });
+        self.insert(
+            path,
+            Dataset { dtype: Dtype::F64, shape: None, data: v.to_le_bytes().to_vec() },
+        );
     }
 
     /// A scalar fixed-length UTF-8 string dataset (h5py: `f[path][()]` is `bytes`,
@@ -354,12 +372,24 @@ pub fn lookup3(key: &[u8]) -> u32 {
         b = b.wrapping_add(word(k, 4));
         c = c.wrapping_add(word(k, 8));
         // mix(a, b, c)
-        a = a.wrapping_sub(c); a ^= c.rotate_left(4); c = c.wrapping_add(b);
-        b = b.wrapping_sub(a); b ^= a.rotate_left(6); a = a.wrapping_add(c);
-        c = c.wrapping_sub(b); c ^= b.rotate_left(8); b = b.wrapping_add(a);
-        a = a.wrapping_sub(c); a ^= c.rotate_left(16); c = c.wrapping_add(b);
-        b = b.wrapping_sub(a); b ^= a.rotate_left(19); a = a.wrapping_add(c);
-        c = c.wrapping_sub(b); c ^= b.rotate_left(4); b = b.wrapping_add(a);
+        a = a.wrapping_sub(c);
+        a ^= c.rotate_left(4);
+        c = c.wrapping_add(b);
+        b = b.wrapping_sub(a);
+        b ^= a.rotate_left(6);
+        a = a.wrapping_add(c);
+        c = c.wrapping_sub(b);
+        c ^= b.rotate_left(8);
+        b = b.wrapping_add(a);
+        a = a.wrapping_sub(c);
+        a ^= c.rotate_left(16);
+        c = c.wrapping_add(b);
+        b = b.wrapping_sub(a);
+        b ^= a.rotate_left(19);
+        a = a.wrapping_add(c);
+        c = c.wrapping_sub(b);
+        c ^= b.rotate_left(4);
+        b = b.wrapping_add(a);
         k = &k[12..];
     }
     if k.is_empty() {
@@ -370,13 +400,20 @@ pub fn lookup3(key: &[u8]) -> u32 {
     b = b.wrapping_add(word(k, 4));
     c = c.wrapping_add(word(k, 8));
     // final(a, b, c)
-    c ^= b; c = c.wrapping_sub(b.rotate_left(14));
-    a ^= c; a = a.wrapping_sub(c.rotate_left(11));
-    b ^= a; b = b.wrapping_sub(a.rotate_left(25));
-    c ^= b; c = c.wrapping_sub(b.rotate_left(16));
-    a ^= c; a = a.wrapping_sub(c.rotate_left(4));
-    b ^= a; b = b.wrapping_sub(a.rotate_left(14));
-    c ^= b; c = c.wrapping_sub(b.rotate_left(24));
+    c ^= b;
+    c = c.wrapping_sub(b.rotate_left(14));
+    a ^= c;
+    a = a.wrapping_sub(c.rotate_left(11));
+    b ^= a;
+    b = b.wrapping_sub(a.rotate_left(25));
+    c ^= b;
+    c = c.wrapping_sub(b.rotate_left(16));
+    a ^= c;
+    a = a.wrapping_sub(c.rotate_left(4));
+    b ^= a;
+    b = b.wrapping_sub(a.rotate_left(14));
+    c ^= b;
+    c = c.wrapping_sub(b.rotate_left(24));
     c
 }
 
@@ -394,7 +431,11 @@ mod tests {
 
     fn sample() -> H5File {
         let mut f = H5File::new();
-        f.f64("grasps/transforms", &[2, 4, 4], &(0..32).map(|i| i as f64 * 0.5 - 3.0).collect::<Vec<_>>());
+        f.f64(
+            "grasps/transforms",
+            &[2, 4, 4],
+            &(0..32).map(|i| i as f64 * 0.5 - 3.0).collect::<Vec<_>>(),
+        );
         f.i64("grasps/qualities/flex/object_in_gripper", &[2], &[1, 0]);
         f.f64("grasps/qualities/dexnet/pf", &[2], &[0.75, f64::NAN]);
         f.f32("object/grid", &[2, 3], &[1.5, -2.0, 0.0, 1e-30, 3.0, 7.25]);
@@ -430,12 +471,18 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("t.h5");
         std::fs::write(&path, sample().to_bytes()).unwrap();
-        let Some(doc) = testdata::check_exports(&["--h5".as_ref(), path.as_os_str()]) else { return };
+        let Some(doc) = testdata::check_exports(&["--h5".as_ref(), path.as_os_str()]) else {
+            return;
+        };
         let d = &doc["h5"][path.to_str().unwrap()];
-        let floats = |name: &str| d[name]["data"].as_array().unwrap().iter().map(bits).collect::<Vec<f64>>();
+        let floats =
+            |name: &str| d[name]["data"].as_array().unwrap().iter().map(bits).collect::<Vec<f64>>();
         assert_eq!(d["grasps/transforms"]["dtype"], "float64");
         assert_eq!(d["grasps/transforms"]["shape"], serde_json::json!([2, 4, 4]));
-        assert_eq!(floats("grasps/transforms"), (0..32).map(|i| i as f64 * 0.5 - 3.0).collect::<Vec<_>>());
+        assert_eq!(
+            floats("grasps/transforms"),
+            (0..32).map(|i| i as f64 * 0.5 - 3.0).collect::<Vec<_>>()
+        );
         assert_eq!(d["grasps/qualities/flex/object_in_gripper"]["data"], serde_json::json!([1, 0]));
         assert_eq!(d["grasps/qualities/flex/object_in_gripper"]["dtype"], "int64");
         let pf = floats("grasps/qualities/dexnet/pf");

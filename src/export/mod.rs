@@ -16,7 +16,6 @@
 //! approach direction, which dexnet grasps do not store; [`approach_direction`] derives it the
 //! same way for both.
 
-pub mod source;
 pub mod acronym;
 pub mod csv;
 pub mod graspnet;
@@ -24,6 +23,7 @@ pub mod hdf5;
 pub mod npy;
 pub mod npz;
 pub mod obj;
+pub mod source;
 
 use std::io;
 use std::path::{Path, PathBuf};
@@ -32,12 +32,12 @@ use crate::math::{Real, Vector3, tangent_basis};
 
 /// One object as exported: everything in its canonical frame, metres.
 pub struct ExportObject {
-    pub key: String,                 // e.g. "psb/1298"
+    pub key: String, // e.g. "psb/1298"
     pub dataset: String,
     pub category: Option<String>,
-    pub mesh: crate::mesh::TriMesh,  // preprocessed, canonical frame
-    pub obj_from_file: [f64; 16],    // row-major similarity: p_obj = M p_file
-    pub scale: f64,                  // the uniform scale inside obj_from_file
+    pub mesh: crate::mesh::TriMesh, // preprocessed, canonical frame
+    pub obj_from_file: [f64; 16],   // row-major similarity: p_obj = M p_file
+    pub scale: f64,                 // the uniform scale inside obj_from_file
     pub grasps: Vec<ExportGrasp>,
     pub sdf: Option<ExportSdf>,      // only when the user asked for grids
     pub embedding: Option<Vec<f32>>, // only when present and asked
@@ -46,25 +46,36 @@ pub struct ExportObject {
 pub struct ExportGrasp {
     pub id: u32,
     pub center: [f64; 3],
-    pub axis: [f64; 3],              // unit closing axis; jaw 1 closes along +axis onto contact 0
-    pub width: f64,                  // distance between the contacts
+    pub axis: [f64; 3], // unit closing axis; jaw 1 closes along +axis onto contact 0
+    pub width: f64,     // distance between the contacts
     pub contacts: [[f64; 3]; 2],
-    pub normals: [[f64; 3]; 2],      // unit, pointing into the object
-    pub pf: Option<f64>,             // None before the quality stage ran
+    pub normals: [[f64; 3]; 2], // unit, pointing into the object
+    pub pf: Option<f64>,        // None before the quality stage ran
     pub successes: Option<u32>,
     pub samples: Option<u32>,
     pub epsilon: Option<f64>,
 }
 
-pub struct ExportSdf { pub dim: u32, pub origin: [f64; 3], pub voxel_size: f64, pub values: Vec<f32> } // [i][j][k], k fastest
+pub struct ExportSdf {
+    pub dim: u32,
+    pub origin: [f64; 3],
+    pub voxel_size: f64,
+    pub values: Vec<f32>,
+} // [i][j][k], k fastest
 
-pub struct ExportOptions { pub gripper_width: f64 /* 0.1 */, pub pf_threshold: f64 /* success label for ACRONYM */ }
+pub struct ExportOptions {
+    pub gripper_width: f64, /* 0.1 */
+    pub pf_threshold: f64,  /* success label for ACRONYM */
+}
 
 impl Default for ExportOptions {
     /// The dexnet gripper's 0.1 m opening, and P_F >= 0.5 labelled a success: the grasp is more
     /// likely to hold than not under the sampled uncertainty.
     fn default() -> Self {
-        ExportOptions { gripper_width: crate::math::GRIPPER_WIDTH, pf_threshold: DEFAULT_PF_THRESHOLD }
+        ExportOptions {
+            gripper_width: crate::math::GRIPPER_WIDTH,
+            pf_threshold: DEFAULT_PF_THRESHOLD,
+        }
     }
 }
 
@@ -85,13 +96,21 @@ pub enum ExportError {
     Io(#[from] io::Error),
     #[error("cannot write {}: {source}", path.display())]
     IoAt { path: PathBuf, source: io::Error },
-    #[error("object key {key:?} cannot name a file ({reason}); export it with a single-file format (csv, npz) instead")]
+    #[error(
+        "object key {key:?} cannot name a file ({reason}); export it with a single-file format (csv, npz) instead"
+    )]
     BadKey { key: String, reason: &'static str },
-    #[error("object {key} has an embedding of {found} values where earlier objects have {expected}; recompute the embeddings with one model")]
+    #[error(
+        "object {key} has an embedding of {found} values where earlier objects have {expected}; recompute the embeddings with one model"
+    )]
     EmbeddingDim { key: String, expected: usize, found: usize },
-    #[error("object {key} has an sdf grid of {found} values where its dimension {dim} needs {expected}; rebuild it with `dexnet sdf`")]
+    #[error(
+        "object {key} has an sdf grid of {found} values where its dimension {dim} needs {expected}; rebuild it with `dexnet sdf`"
+    )]
     SdfSize { key: String, dim: u32, expected: usize, found: usize },
-    #[error("object {key}, grasp {id}: the closing axis has length {norm}, not 1; run `dexnet check` and rebuild the grasps")]
+    #[error(
+        "object {key}, grasp {id}: the closing axis has length {norm}, not 1; run `dexnet check` and rebuild the grasps"
+    )]
     BadAxis { key: String, id: u32, norm: Real },
 }
 
@@ -115,11 +134,7 @@ pub(crate) fn unit_axis(key: &str, g: &ExportGrasp) -> Result<Vector3, ExportErr
 pub fn approach_direction(center: &Vector3, axis: &Vector3) -> Vector3 {
     let radial = center - axis * center.dot(axis);
     let r = radial.norm();
-    if r > RADIAL_EPS {
-        -radial / r
-    } else {
-        tangent_basis(axis).0
-    }
+    if r > RADIAL_EPS { -radial / r } else { tangent_basis(axis).0 }
 }
 
 /// Relative path for an object's per-object file: the key's `/`-separated parts become folders
@@ -158,7 +173,8 @@ pub(crate) fn write_file(dir: &Path, rel: &Path, bytes: &[u8]) -> Result<(), Exp
 
 /// A `/`-separated relative path as text, the same on every platform (it goes into files).
 pub(crate) fn slash_path(rel: &Path) -> String {
-    let parts: Vec<String> = rel.components().map(|c| c.as_os_str().to_string_lossy().into_owned()).collect();
+    let parts: Vec<String> =
+        rel.components().map(|c| c.as_os_str().to_string_lossy().into_owned()).collect();
     parts.join("/")
 }
 
@@ -174,12 +190,28 @@ pub(crate) mod testdata {
     pub fn cube(h: f64) -> TriMesh {
         let v = |x: f64, y: f64, z: f64| Point3::new(x * h, y * h, z * h);
         let vertices = vec![
-            v(-1., -1., -1.), v(1., -1., -1.), v(1., 1., -1.), v(-1., 1., -1.),
-            v(-1., -1., 1.), v(1., -1., 1.), v(1., 1., 1.), v(-1., 1., 1.),
+            v(-1., -1., -1.),
+            v(1., -1., -1.),
+            v(1., 1., -1.),
+            v(-1., 1., -1.),
+            v(-1., -1., 1.),
+            v(1., -1., 1.),
+            v(1., 1., 1.),
+            v(-1., 1., 1.),
         ];
         let faces = vec![
-            [0, 2, 1], [0, 3, 2], [4, 5, 6], [4, 6, 7], [0, 1, 5], [0, 5, 4],
-            [1, 2, 6], [1, 6, 5], [2, 3, 7], [2, 7, 6], [3, 0, 4], [3, 4, 7],
+            [0, 2, 1],
+            [0, 3, 2],
+            [4, 5, 6],
+            [4, 6, 7],
+            [0, 1, 5],
+            [0, 5, 4],
+            [1, 2, 6],
+            [1, 6, 5],
+            [2, 3, 7],
+            [2, 7, 6],
+            [3, 0, 4],
+            [3, 4, 7],
         ];
         TriMesh::new(vertices, faces)
     }
@@ -291,8 +323,13 @@ pub(crate) mod testdata {
             return None;
         };
         let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tools/check_exports.py");
-        let out = std::process::Command::new(py).arg(script).arg("--bits").args(args).output().unwrap();
-        assert!(out.status.success(), "check_exports.py failed:\n{}", String::from_utf8_lossy(&out.stderr));
+        let out =
+            std::process::Command::new(py).arg(script).arg("--bits").args(args).output().unwrap();
+        assert!(
+            out.status.success(),
+            "check_exports.py failed:\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         Some(serde_json::from_slice(&out.stdout).unwrap())
     }
 

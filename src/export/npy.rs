@@ -47,7 +47,8 @@ pub fn header(descr: &str, shape: &[usize]) -> Vec<u8> {
         [n] => format!("({n},)"),
         _ => format!("({})", shape.iter().map(|n| n.to_string()).collect::<Vec<_>>().join(", ")),
     };
-    let mut dict = format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': {shape_repr}, }}");
+    let mut dict =
+        format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': {shape_repr}, }}");
     if let Some(first) = shape.first() {
         // NumPy leaves room to rewrite the first dimension in place (GROWTH_AXIS_MAX_DIGITS).
         dict.extend(std::iter::repeat_n(' ', 21usize.saturating_sub(first.to_string().len())));
@@ -157,7 +158,12 @@ impl<W: Write> ZipWriter<W> {
     /// Adds the entry `name` holding the `.npy` of `data` with `shape`, encoding it in chunks
     /// (twice: once for the checksum the header needs first, once to write) rather than
     /// building the whole file in memory.
-    pub fn add_array<T: Element>(&mut self, name: &str, shape: &[usize], data: &[T]) -> io::Result<()> {
+    pub fn add_array<T: Element>(
+        &mut self,
+        name: &str,
+        shape: &[usize],
+        data: &[T],
+    ) -> io::Result<()> {
         debug_assert_eq!(shape.iter().product::<usize>(), data.len());
         let head = header(T::DESCR, shape);
         let per_chunk = ENCODE_CHUNK / size_of::<T>();
@@ -312,10 +318,14 @@ mod tests {
         assert_eq!(h, want);
         assert_eq!(h.len() % 64, 0);
         let scalar = header("<f8", &[]);
-        assert!(scalar.starts_with(b"\x93NUMPY\x01\x00v\x00{'descr': '<f8', 'fortran_order': False, 'shape': (), }  "));
+        assert!(scalar.starts_with(
+            b"\x93NUMPY\x01\x00v\x00{'descr': '<f8', 'fortran_order': False, 'shape': (), }  "
+        ));
         assert_eq!(scalar.len(), 128);
         let s = unicode_array(&["ab", "c"]);
-        assert!(s.starts_with(b"\x93NUMPY\x01\x00v\x00{'descr': '<U2', 'fortran_order': False, 'shape': (2,), }"));
+        assert!(s.starts_with(
+            b"\x93NUMPY\x01\x00v\x00{'descr': '<U2', 'fortran_order': False, 'shape': (2,), }"
+        ));
         assert_eq!(&s[128..], &[b'a', 0, 0, 0, b'b', 0, 0, 0, b'c', 0, 0, 0, 0, 0, 0, 0]);
         // A shape whose first dimension has 21+ digits gets no growth room, but stays aligned.
         let big = header("<i8", &[usize::MAX, 2]);
@@ -329,7 +339,9 @@ mod tests {
         assert_eq!(&a[128..136], &1.0f64.to_le_bytes());
         assert_eq!(&a[136..], &(-2.0f64).to_le_bytes());
         let e = unicode_array::<&str>(&[]);
-        assert!(e.starts_with(b"\x93NUMPY\x01\x00v\x00{'descr': '<U1', 'fortran_order': False, 'shape': (0,), }"));
+        assert!(e.starts_with(
+            b"\x93NUMPY\x01\x00v\x00{'descr': '<U1', 'fortran_order': False, 'shape': (0,), }"
+        ));
     }
 
     #[test]
@@ -393,8 +405,12 @@ mod tests {
         let p64 = dir.path().join("zip64.npz");
         std::fs::write(&p32, zip_bytes(false)).unwrap();
         std::fs::write(&p64, zip_bytes(true)).unwrap();
-        let Some(doc) = crate::export::testdata::check_exports(&["--npz".as_ref(), p32.as_os_str(), "--npz".as_ref(), p64.as_os_str()])
-        else {
+        let Some(doc) = crate::export::testdata::check_exports(&[
+            "--npz".as_ref(),
+            p32.as_os_str(),
+            "--npz".as_ref(),
+            p64.as_os_str(),
+        ]) else {
             return;
         };
         for p in [&p32, &p64] {
@@ -402,10 +418,23 @@ mod tests {
             assert_eq!(arrays["a"]["dtype"], "int64");
             assert_eq!(arrays["a"]["data"], serde_json::json!([1, 2, 3]));
             assert_eq!(arrays["b"]["dtype"], "float32");
-            let b: Vec<f64> = arrays["b"]["data"].as_array().unwrap().iter().map(crate::export::testdata::bits).collect();
+            let b: Vec<f64> = arrays["b"]["data"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(crate::export::testdata::bits)
+                .collect();
             assert_eq!(b, [1.5, 2.5]);
-            let c: Vec<f64> = arrays["c"]["data"].as_array().unwrap().iter().map(crate::export::testdata::bits).collect();
-            assert_eq!((arrays["c"]["shape"].clone(), c), (serde_json::json!([2, 2]), vec![1.0, 2.0, 3.0, 4.0]));
+            let c: Vec<f64> = arrays["c"]["data"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(crate::export::testdata::bits)
+                .collect();
+            assert_eq!(
+                (arrays["c"]["shape"].clone(), c),
+                (serde_json::json!([2, 2]), vec![1.0, 2.0, 3.0, 4.0])
+            );
         }
     }
 }

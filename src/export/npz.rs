@@ -86,7 +86,9 @@ impl<W: Write> NpzWriter<W> {
         }
         self.obj_from_file.reserve(16 * objects);
         self.sdf_origin.reserve(3 * objects);
-        for v in [&mut self.object_index, &mut self.grasp_id, &mut self.successes, &mut self.samples] {
+        for v in
+            [&mut self.object_index, &mut self.grasp_id, &mut self.successes, &mut self.samples]
+        {
             v.reserve(grasps);
         }
         for v in [&mut self.width, &mut self.pf, &mut self.epsilon] {
@@ -107,7 +109,11 @@ impl<W: Write> NpzWriter<W> {
             match self.embedding_dim {
                 None => self.embedding_dim = Some(e.len()),
                 Some(d) if d != e.len() => {
-                    return Err(ExportError::EmbeddingDim { key: o.key.clone(), expected: d, found: e.len() });
+                    return Err(ExportError::EmbeddingDim {
+                        key: o.key.clone(),
+                        expected: d,
+                        found: e.len(),
+                    });
                 }
                 Some(_) => {}
             }
@@ -116,7 +122,12 @@ impl<W: Write> NpzWriter<W> {
             let d = s.dim as usize;
             let expected = d * d * d;
             if s.values.len() != expected {
-                return Err(ExportError::SdfSize { key: o.key.clone(), dim: s.dim, expected, found: s.values.len() });
+                return Err(ExportError::SdfSize {
+                    key: o.key.clone(),
+                    dim: s.dim,
+                    expected,
+                    found: s.values.len(),
+                });
             }
             self.zip.add_array(&format!("sdf_{i}.npy"), &[d, d, d], &s.values)?;
             self.any_sdf = true;
@@ -189,7 +200,10 @@ impl<W: Write> NpzWriter<W> {
 }
 
 /// Writes the `.npz` for `objects` to `w`.
-pub fn write_npz<'a, W: Write>(objects: impl IntoIterator<Item = &'a ExportObject>, w: &mut W) -> Result<(), ExportError> {
+pub fn write_npz<'a, W: Write>(
+    objects: impl IntoIterator<Item = &'a ExportObject>,
+    w: &mut W,
+) -> Result<(), ExportError> {
     let objects: Vec<&ExportObject> = objects.into_iter().collect();
     let mut npz = NpzWriter::new(w);
     npz.reserve(objects.len(), objects.iter().map(|o| o.grasps.len()).sum());
@@ -237,17 +251,40 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("g.npz");
         std::fs::write(&path, bytes(&objects)).unwrap();
-        let Some(doc) = testdata::check_exports(&["--npz".as_ref(), path.as_os_str()]) else { return };
+        let Some(doc) = testdata::check_exports(&["--npz".as_ref(), path.as_os_str()]) else {
+            return;
+        };
         let a = &doc["npz"][path.to_str().unwrap()];
-        let shape = |name: &str| a[name]["shape"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap() as usize).collect::<Vec<_>>();
-        let floats = |name: &str| a[name]["data"].as_array().unwrap().iter().map(bits).collect::<Vec<f64>>();
-        let ints = |name: &str| a[name]["data"].as_array().unwrap().iter().map(|v| v.as_i64().unwrap()).collect::<Vec<i64>>();
-        let grasps: Vec<(usize, &crate::export::ExportGrasp)> =
-            objects.iter().enumerate().flat_map(|(i, o)| o.grasps.iter().map(move |g| (i, g))).collect();
+        let shape = |name: &str| {
+            a[name]["shape"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_u64().unwrap() as usize)
+                .collect::<Vec<_>>()
+        };
+        let floats =
+            |name: &str| a[name]["data"].as_array().unwrap().iter().map(bits).collect::<Vec<f64>>();
+        let ints = |name: &str| {
+            a[name]["data"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_i64().unwrap())
+                .collect::<Vec<i64>>()
+        };
+        let grasps: Vec<(usize, &crate::export::ExportGrasp)> = objects
+            .iter()
+            .enumerate()
+            .flat_map(|(i, o)| o.grasps.iter().map(move |g| (i, g)))
+            .collect();
         let n = grasps.len();
         assert_eq!(a["keys"]["dtype"], "<U10");
         assert_eq!(a["keys"]["data"], serde_json::json!(["psb/12\"9,8", "ycb/box", "flat/empty"]));
-        assert_eq!(a["categories"]["data"], serde_json::json!(["mug, \"big\"\nred", "", "Ünïcode ✓"]));
+        assert_eq!(
+            a["categories"]["data"],
+            serde_json::json!(["mug, \"big\"\nred", "", "Ünïcode ✓"])
+        );
         assert_eq!(a["datasets"]["data"], serde_json::json!(["psb", "ycb", "flat"]));
         for (name, dtype, s) in [
             ("object_index", "int64", vec![n]),
@@ -275,22 +312,38 @@ mod tests {
         let want_idx: Vec<i64> = grasps.iter().map(|(i, _)| *i as i64).collect();
         assert_eq!(ints("object_index"), want_idx);
         assert_eq!(ints("grasp_id"), grasps.iter().map(|(_, g)| g.id as i64).collect::<Vec<_>>());
-        let flat = |f: &dyn Fn(&crate::export::ExportGrasp) -> Vec<f64>| grasps.iter().flat_map(|(_, g)| f(g)).collect::<Vec<f64>>();
+        let flat = |f: &dyn Fn(&crate::export::ExportGrasp) -> Vec<f64>| {
+            grasps.iter().flat_map(|(_, g)| f(g)).collect::<Vec<f64>>()
+        };
         assert_eq!(floats("center"), flat(&|g| g.center.to_vec()));
         assert_eq!(floats("axis"), flat(&|g| g.axis.to_vec()));
         assert_eq!(floats("width"), flat(&|g| vec![g.width]));
         assert_eq!(floats("contacts"), flat(&|g| g.contacts.iter().flatten().copied().collect()));
         assert_eq!(floats("normals"), flat(&|g| g.normals.iter().flatten().copied().collect()));
-        let same = |x: &[f64], y: &[f64]| x.len() == y.len() && x.iter().zip(y).all(|(a, b)| a == b || a.is_nan() && b.is_nan());
+        let same = |x: &[f64], y: &[f64]| {
+            x.len() == y.len() && x.iter().zip(y).all(|(a, b)| a == b || a.is_nan() && b.is_nan())
+        };
         assert!(same(&floats("pf"), &flat(&|g| vec![g.pf.unwrap_or(f64::NAN)])));
         assert!(same(&floats("epsilon"), &flat(&|g| vec![g.epsilon.unwrap_or(f64::NAN)])));
-        assert_eq!(ints("successes"), grasps.iter().map(|(_, g)| g.successes.map_or(-1, i64::from)).collect::<Vec<_>>());
-        assert_eq!(ints("samples"), grasps.iter().map(|(_, g)| g.samples.map_or(-1, i64::from)).collect::<Vec<_>>());
+        assert_eq!(
+            ints("successes"),
+            grasps.iter().map(|(_, g)| g.successes.map_or(-1, i64::from)).collect::<Vec<_>>()
+        );
+        assert_eq!(
+            ints("samples"),
+            grasps.iter().map(|(_, g)| g.samples.map_or(-1, i64::from)).collect::<Vec<_>>()
+        );
         assert_eq!(floats("obj_from_file")[..16], objects[0].obj_from_file);
         let sdf = objects[0].sdf.as_ref().unwrap();
         assert_eq!(floats("sdf_0"), sdf.values.iter().map(|&v| v as f64).collect::<Vec<_>>());
-        assert!(same(&floats("sdf_origin"), &[-0.05, -0.05, -0.05, f64::NAN, f64::NAN, f64::NAN, f64::NAN, f64::NAN, f64::NAN]));
-        assert!(same(&floats("embeddings"), &[0.5, -1.25, 3.0, f64::NAN, f64::NAN, f64::NAN, 1.0, 2.0, 3.0]));
+        assert!(same(
+            &floats("sdf_origin"),
+            &[-0.05, -0.05, -0.05, f64::NAN, f64::NAN, f64::NAN, f64::NAN, f64::NAN, f64::NAN]
+        ));
+        assert!(same(
+            &floats("embeddings"),
+            &[0.5, -1.25, 3.0, f64::NAN, f64::NAN, f64::NAN, 1.0, 2.0, 3.0]
+        ));
     }
 
     #[test]
@@ -298,7 +351,9 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("empty.npz");
         std::fs::write(&path, bytes(&[])).unwrap();
-        let Some(doc) = testdata::check_exports(&["--npz".as_ref(), path.as_os_str()]) else { return };
+        let Some(doc) = testdata::check_exports(&["--npz".as_ref(), path.as_os_str()]) else {
+            return;
+        };
         let a = &doc["npz"][path.to_str().unwrap()];
         assert_eq!(a["center"]["shape"], serde_json::json!([0, 3]));
         assert_eq!(a["keys"]["dtype"], "<U1");

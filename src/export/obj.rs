@@ -27,7 +27,9 @@ pub fn write_obj(object: &ExportObject, w: &mut impl Write) -> io::Result<()> {
         buf.push(b' ');
         buf.extend_from_slice(floats.format(v).as_bytes());
     }
-    buf.extend_from_slice(format!("\n# {} vertices, {} faces\n", mesh.vertices.len(), mesh.faces.len()).as_bytes());
+    buf.extend_from_slice(
+        format!("\n# {} vertices, {} faces\n", mesh.vertices.len(), mesh.faces.len()).as_bytes(),
+    );
     for p in &mesh.vertices {
         buf.push(b'v');
         for c in [p.x, p.y, p.z] {
@@ -43,7 +45,10 @@ pub fn write_obj(object: &ExportObject, w: &mut impl Write) -> io::Result<()> {
 }
 
 /// Writes `<dir>/<key>.obj` for each object.
-pub fn write_mesh_dir<'a>(objects: impl IntoIterator<Item = &'a ExportObject>, dir: &Path) -> Result<(), ExportError> {
+pub fn write_mesh_dir<'a>(
+    objects: impl IntoIterator<Item = &'a ExportObject>,
+    dir: &Path,
+) -> Result<(), ExportError> {
     for o in objects {
         let rel = key_path(&o.key, "obj")?;
         let mut bytes = Vec::new();
@@ -55,7 +60,9 @@ pub fn write_mesh_dir<'a>(objects: impl IntoIterator<Item = &'a ExportObject>, d
 
 /// The text with line breaks and other control characters escaped, so it stays in its comment.
 fn comment_safe(s: &str) -> String {
-    s.chars().flat_map(|c| if c.is_control() { c.escape_default().collect::<Vec<_>>() } else { vec![c] }).collect()
+    s.chars()
+        .flat_map(|c| if c.is_control() { c.escape_default().collect::<Vec<_>>() } else { vec![c] })
+        .collect()
 }
 
 #[cfg(test)]
@@ -88,13 +95,18 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         write_mesh_dir(&objects, dir.path()).unwrap();
         assert!(dir.path().join("flat/empty.obj").is_file());
-        let Some(doc) = testdata::check_exports(&["--mesh".as_ref(), dir.path().as_os_str()]) else { return };
+        let Some(doc) = testdata::check_exports(&["--mesh".as_ref(), dir.path().as_os_str()])
+        else {
+            return;
+        };
         for o in &objects {
-            let m = &doc["mesh"][dir.path().to_str().unwrap()][crate::export::slash_path(&key_path(&o.key, "obj").unwrap())];
+            let m = &doc["mesh"][dir.path().to_str().unwrap()]
+                [crate::export::slash_path(&key_path(&o.key, "obj").unwrap())];
             let v: Vec<f64> = m["vertices"].as_array().unwrap().iter().map(bits).collect();
             let want: Vec<f64> = o.mesh.vertices.iter().flat_map(|p| [p.x, p.y, p.z]).collect();
             assert_eq!(v, want, "{}", o.key);
-            let f: Vec<u64> = m["faces"].as_array().unwrap().iter().map(|x| x.as_u64().unwrap()).collect();
+            let f: Vec<u64> =
+                m["faces"].as_array().unwrap().iter().map(|x| x.as_u64().unwrap()).collect();
             let want: Vec<u64> = o.mesh.faces.iter().flat_map(|f| f.map(u64::from)).collect();
             assert_eq!(f, want);
             if m["reader"] == "trimesh" {

@@ -3,7 +3,7 @@
 
 use super::{ExportGrasp, ExportObject, ExportSdf};
 use crate::records::{self, v1};
-use crate::store::{ObjectBytes, ReadTx, StoreError, MAX_MESH_BYTES};
+use crate::store::{MAX_MESH_BYTES, ObjectBytes, ReadTx, StoreError};
 
 /// Which objects and grasps to export.
 #[derive(Clone, Debug, Default)]
@@ -23,7 +23,9 @@ pub struct Selection {
 pub enum SourceError {
     #[error("no release {0:?}; `dexnet release list` lists them")]
     NoRelease(String),
-    #[error("release {0} was made without grids; make one with `dexnet release create NAME --with-sdf`")]
+    #[error(
+        "release {0} was made without grids; make one with `dexnet release create NAME --with-sdf`"
+    )]
     NoGrids(String),
     #[error(transparent)]
     Store(#[from] StoreError),
@@ -61,7 +63,11 @@ pub fn load(r: &ReadTx, sel: &Selection) -> Result<Vec<ExportObject>, SourceErro
                 return Err(SourceError::NoGrids(name.clone()));
             }
             let mut v = Vec::new();
-            for e in rel.objects.iter().filter(|e| sel.pattern.as_deref().is_none_or(|p| glob_match(p, &e.key))) {
+            for e in rel
+                .objects
+                .iter()
+                .filter(|e| sel.pattern.as_deref().is_none_or(|p| glob_match(p, &e.key)))
+            {
                 v.push(r.release_object(e)?);
             }
             v
@@ -70,9 +76,10 @@ pub fn load(r: &ReadTx, sel: &Selection) -> Result<Vec<ExportObject>, SourceErro
             let mut v = Vec::new();
             for o in r.objects()? {
                 if sel.pattern.as_deref().is_none_or(|p| glob_match(p, &o.key))
-                    && let Some(b) = r.object_bytes(&o.key)? {
-                        v.push(b);
-                    }
+                    && let Some(b) = r.object_bytes(&o.key)?
+                {
+                    v.push(b);
+                }
             }
             v
         }
@@ -91,13 +98,15 @@ fn convert(b: ObjectBytes, sel: &Selection) -> Result<ExportObject, SourceError>
         .map_err(|e| corrupt("meshes", &key, e))?;
     let mut grasps = Vec::new();
     if let Some(bytes) = &b.grasps {
-        let set: v1::GraspSetRecord = records::from_bytes(bytes).map_err(|e| corrupt("grasps", &key, e))?;
+        let set: v1::GraspSetRecord =
+            records::from_bytes(bytes).map_err(|e| corrupt("grasps", &key, e))?;
         for (i, g) in set.grasps.iter().enumerate() {
             let q = set.quality.as_ref().and_then(|q| q.labels.get(i));
             if let Some(min) = sel.min_pf
-                && q.is_none_or(|q| q.pf < min) {
-                    continue;
-                }
+                && q.is_none_or(|q| q.pf < min)
+            {
+                continue;
+            }
             grasps.push(ExportGrasp {
                 id: g.id,
                 center: g.center,
@@ -114,8 +123,14 @@ fn convert(b: ObjectBytes, sel: &Selection) -> Result<ExportObject, SourceError>
     }
     let sdf = match (&b.sdf, sel.with_sdf) {
         (Some(bytes), true) => {
-            let rec: v1::SdfRecord = records::from_bytes(bytes).map_err(|e| corrupt("sdf", &key, e))?;
-            Some(ExportSdf { dim: rec.params.dim, origin: rec.origin, voxel_size: rec.voxel_size, values: rec.values })
+            let rec: v1::SdfRecord =
+                records::from_bytes(bytes).map_err(|e| corrupt("sdf", &key, e))?;
+            Some(ExportSdf {
+                dim: rec.params.dim,
+                origin: rec.origin,
+                voxel_size: rec.voxel_size,
+                values: rec.values,
+            })
         }
         _ => None,
     };

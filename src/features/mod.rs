@@ -274,17 +274,9 @@ pub fn contact_features_with_frame<V: ?Sized + GridValues>(
     }
     let to_com = to_com / len;
     let normal = sdf.gradient(contact);
-    let dir = if normal.dot(&to_com) > 0.0 {
-        -to_com
-    } else {
-        to_com
-    };
+    let dir = if normal.dot(&to_com) > 0.0 { -to_com } else { to_com };
     let nn = normal.norm();
-    let incidence = if nn > 0.0 {
-        (normal.dot(&dir) / nn).abs()
-    } else {
-        0.0
-    };
+    let incidence = if nn > 0.0 { (normal.dot(&dir) / nn).abs() } else { 0.0 };
 
     let (e1, eigenvalues, pass, seeded_by_normal) = orient(sdf, contact, &dir, &normal, params)?;
     let e2 = dir.cross(&e1);
@@ -312,11 +304,7 @@ pub fn contact_features_with_frame<V: ?Sized + GridValues>(
 
     let (gx, gy) = gradients(&depth, m, pitch);
     let to32 = |v: Vec<Real>| v.into_iter().map(|x| x as f32).collect();
-    let features = ContactFeatures {
-        depth: to32(depth),
-        grad_x: to32(gx),
-        grad_y: to32(gy),
-    };
+    let features = ContactFeatures { depth: to32(depth), grad_x: to32(gx), grad_y: to32(gy) };
     let frame = ImageFrame {
         dir,
         e1,
@@ -458,13 +446,7 @@ impl Pass {
         }
         let mean = |k: usize| pts.iter().map(|p| p[3] * p[k]).sum::<Real>() / wsum;
         let mean = [mean(0), mean(1), mean(2)];
-        Ok(Pass {
-            b1,
-            b2,
-            pts,
-            wsum,
-            mean,
-        })
+        Ok(Pass { b1, b2, pts, wsum, mean })
     }
 
     /// The major axis of the orientation tensor (the in-plane covariance at constant depth,
@@ -496,10 +478,7 @@ impl Pass {
         let half_trace = 0.5 * (tuu + tvv);
         let disc = (0.25 * (tuu - tvv).powi(2) + tuv * tuv).sqrt();
         let (sin, cos) = theta.sin_cos();
-        (
-            self.b1 * cos + self.b2 * sin,
-            [half_trace + disc, (half_trace - disc).max(0.0)],
-        )
+        (self.b1 * cos + self.b2 * sin, [half_trace + disc, (half_trace - disc).max(0.0)])
     }
 
     /// Along the diagonal `(e1 + e2) / sqrt(2)` of the image plane: the weighted least-squares
@@ -538,9 +517,7 @@ fn orient<V: ?Sized + GridValues>(
         tilt.normalize()
     } else {
         let (t1, t2) = tangent_basis(dir);
-        Pass::cast(sdf, contact, dir, t1, t2, n1, params)?
-            .major_axis(params.sigma)
-            .0
+        Pass::cast(sdf, contact, dir, t1, t2, n1, params)?.major_axis(params.sigma).0
     };
     let seeded = Pass::cast(sdf, contact, dir, b1, dir.cross(&b1), n2, params)?;
     let (e1, eigenvalues) = seeded.major_axis(params.sigma);
@@ -646,10 +623,7 @@ mod tests {
     }
 
     fn rotate(mesh: &TriMesh, q: &UnitQuaternion) -> TriMesh {
-        TriMesh::new(
-            mesh.vertices.iter().map(|p| q * p).collect(),
-            mesh.faces.clone(),
-        )
+        TriMesh::new(mesh.vertices.iter().map(|p| q * p).collect(), mesh.faces.clone())
     }
 
     fn max_abs(v: &[f32]) -> f32 {
@@ -685,10 +659,7 @@ mod tests {
         let mesh = fixture("box_04x06x10.obj");
         let g = grid(&mesh);
         let p = DepthmapParams::default();
-        for c in [
-            Point3::new(0.02, 0.0, 0.0),
-            Point3::new(0.02, 0.002, -0.015),
-        ] {
+        for c in [Point3::new(0.02, 0.0, 0.0), Point3::new(0.02, 0.002, -0.015)] {
             let com = Point3::new(0.0, c.y, c.z);
             let (f, frame) = contact_features_with_frame(&g.view(), &c, &com, &p).unwrap();
             assert!((frame.dir + Vector3::x()).norm() < 1e-12);
@@ -697,13 +668,8 @@ mod tests {
             assert!(worst < 1e-4, "gradient {worst}");
         }
         // Toward the real centre of mass (the origin) from the middle of the face, too.
-        let f = contact_features(
-            &g.view(),
-            &Point3::new(0.02, 0.0, 0.0),
-            &Point3::origin(),
-            &p,
-        )
-        .unwrap();
+        let f = contact_features(&g.view(), &Point3::new(0.02, 0.0, 0.0), &Point3::origin(), &p)
+            .unwrap();
         assert!(max_abs(&f.grad_x).max(max_abs(&f.grad_y)) < 1e-4);
     }
 
@@ -726,11 +692,7 @@ mod tests {
             let tan = theta.tan() as f32;
             for k in 0..p.size * p.size {
                 assert!(f.grad_x[k].abs() < 1e-3, "grad_x {}", f.grad_x[k]);
-                assert!(
-                    (f.grad_y[k] - tan).abs() < 1e-3,
-                    "grad_y {} vs {tan}",
-                    f.grad_y[k]
-                );
+                assert!((f.grad_y[k] - tan).abs() < 1e-3, "grad_y {} vs {tan}", f.grad_y[k]);
             }
             assert!(f.depth[(p.size / 2) * p.size + p.size / 2].abs() < 1e-6);
         }
@@ -745,10 +707,8 @@ mod tests {
         for _ in 0..4 {
             let u = random_rotation(&mut rng) * Vector3::z();
             // The contact where a ray toward the centre meets the (tessellated) surface.
-            let (_, c) = g
-                .view()
-                .find_zero_crossing(&Point3::from(u * 2.0 * r), &(-u), 2.0 * r)
-                .unwrap();
+            let (_, c) =
+                g.view().find_zero_crossing(&Point3::from(u * 2.0 * r), &(-u), 2.0 * r).unwrap();
             let f = contact_features(&g.view(), &c, &Point3::origin(), &p).unwrap();
             let m = p.size;
             let s = p.pitch();
@@ -761,11 +721,8 @@ mod tests {
                     let z = f.depth[i * m + j] as f64;
                     // Within a pitch of the rim the depth is too steep to compare.
                     if (rho - r).abs() > 0.5 * s {
-                        let expect = if rho < r {
-                            r - (r * r - rho * rho).sqrt()
-                        } else {
-                            p.max_depth
-                        };
+                        let expect =
+                            if rho < r { r - (r * r - rho * rho).sqrt() } else { p.max_depth };
                         assert!((z - expect).abs() < tol, "rho {rho}: depth {z} vs {expect}");
                         let key = i.abs_diff(m / 2).pow(2) + j.abs_diff(m / 2).pow(2);
                         rings.entry(key).or_default().push(z as f32);
@@ -778,11 +735,7 @@ mod tests {
                 assert!(((hi - lo) as f64) < tol, "ring {k}: spread {}", hi - lo);
             }
             let centre = (m / 2) * m + m / 2;
-            assert!(
-                f.depth[centre].abs() < 1e-5,
-                "centre depth {}",
-                f.depth[centre]
-            );
+            assert!(f.depth[centre].abs() < 1e-5, "centre depth {}", f.depth[centre]);
             let gc = f.grad_x[centre].hypot(f.grad_y[centre]);
             assert!(gc < centre_grad_tol, "centre gradient {gc}");
         }
@@ -792,13 +745,7 @@ mod tests {
     fn sphere_gives_a_radially_symmetric_depthmap() {
         // r = 4 cm: every pixel hits; a fine icosphere (5120 faces, facets within 0.03 mm of
         // the sphere). Seen: depth error 0.05 mm, ring spread 0.04 mm, centre gradient 0.0014.
-        check_sphere(
-            &testmesh::icosphere(4, 0.04, [0.0; 3]),
-            0.04,
-            1,
-            2e-4,
-            0.005,
-        );
+        check_sphere(&testmesh::icosphere(4, 0.04, [0.0; 3]), 0.04, 1, 2e-4, 0.005);
         // The 2 cm fixture (1280 faces): the window's corners pass the rim and get the fill
         // value. Seen: depth error 0.11 mm, ring spread 0.1 mm, centre gradient 0.005.
         check_sphere(&fixture("sphere_r02.obj"), 0.02, 2, 5e-4, 0.02);
@@ -813,12 +760,7 @@ mod tests {
         grad_tol: f32,
     ) -> (f64, f64) {
         let n = a.depth.len() as f64;
-        let d = a
-            .depth
-            .iter()
-            .zip(&b.depth)
-            .filter(|(x, y)| (*x - *y).abs() <= depth_tol)
-            .count();
+        let d = a.depth.iter().zip(&b.depth).filter(|(x, y)| (*x - *y).abs() <= depth_tol).count();
         let g = a
             .grad_x
             .iter()
@@ -851,26 +793,18 @@ mod tests {
         let (mut stable, mut good, mut total) = (0, 0, 0);
         let (mut depth_diffs, mut grad_diffs): (Vec<f32>, Vec<f32>) = (Vec::new(), Vec::new());
         let mut failures = Vec::new();
-        for name in [
-            "mug_r04_h10.obj",
-            "box_10x05x02.ply",
-            "torus_R05_r02.off",
-            "bottle_r03_h15.stl",
-        ] {
+        for name in
+            ["mug_r04_h10.obj", "box_10x05x02.ply", "torus_R05_r02.off", "bottle_r03_h15.stl"]
+        {
             let mesh = fixture(name);
             let g0 = grid(&mesh);
             let v0 = g0.view();
-            let sp = SamplerParams {
-                num_grasps: 6,
-                ..SamplerParams::default()
-            };
+            let sp = SamplerParams { num_grasps: 6, ..SamplerParams::default() };
             let grasps = sample(&mesh, &v0, &Gripper::default(), &sp, &mut rng).grasps;
             assert_eq!(grasps.len(), 6, "{name}");
             let com = Point3::origin();
-            let contacts: Vec<Point3> = grasps
-                .iter()
-                .flat_map(|g| g.contacts.map(|c| c.point))
-                .collect();
+            let contacts: Vec<Point3> =
+                grasps.iter().flat_map(|g| g.contacts.map(|c| c.point)).collect();
             let base: Vec<_> = contacts
                 .iter()
                 .map(|c| contact_features_with_frame(&v0, c, &com, &p).unwrap())
@@ -908,11 +842,7 @@ mod tests {
                     if frame.incidence >= 0.1 && frame.sign_from != SignRule::Fallback {
                         println!(
                             "TURN {:.3} {d_ok:.3} {g_ok:.3}",
-                            (q * frame.e1)
-                                .dot(&fr.e1)
-                                .clamp(-1.0, 1.0)
-                                .acos()
-                                .to_degrees()
+                            (q * frame.e1).dot(&fr.e1).clamp(-1.0, 1.0).acos().to_degrees()
                         );
                     }
                     total += 1;
@@ -920,11 +850,8 @@ mod tests {
                     if frame.incidence >= 0.1 && frame.sign_from != SignRule::Fallback {
                         stable += 1;
                         if !(d_ok >= 0.8 && g_ok >= 0.85) {
-                            let turn = (q * frame.e1)
-                                .dot(&fr.e1)
-                                .clamp(-1.0, 1.0)
-                                .acos()
-                                .to_degrees();
+                            let turn =
+                                (q * frame.e1).dot(&fr.e1).clamp(-1.0, 1.0).acos().to_degrees();
                             failures.push(format!(
                                 "{name} contact {k} rotation {r}: {d_ok:.3} of depths and \
                                  {g_ok:.3} of gradients agree, e1 turned {turn:.2} deg; {frame:?}"
@@ -943,10 +870,7 @@ mod tests {
             }
         }
         assert!(failures.is_empty(), "{}", failures.join("\n"));
-        assert!(
-            good as f64 >= 0.95 * total as f64,
-            "{good} of {total} contacts agree"
-        );
+        assert!(good as f64 >= 0.95 * total as f64, "{good} of {total} contacts agree");
         assert!(
             stable as f64 >= 0.9 * total as f64,
             "only {stable} of {total} contacts are stable"
@@ -957,14 +881,8 @@ mod tests {
         };
         let (dm, d90) = quantiles(&mut depth_diffs);
         let (gm, g90) = quantiles(&mut grad_diffs);
-        assert!(
-            dm < 2e-5 && d90 < 2e-4,
-            "depth changes: median {dm}, 90th percentile {d90}"
-        );
-        assert!(
-            gm < 5e-3 && g90 < 0.05,
-            "gradient changes: median {gm}, 90th percentile {g90}"
-        );
+        assert!(dm < 2e-5 && d90 < 2e-4, "depth changes: median {dm}, 90th percentile {d90}");
+        assert!(gm < 5e-3 && g90 < 0.05, "gradient changes: median {gm}, 90th percentile {g90}");
     }
 
     #[test]
@@ -973,10 +891,7 @@ mod tests {
         let g = grid(&mesh);
         let g2 = grid(&mesh);
         let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let sp = SamplerParams {
-            num_grasps: 4,
-            ..SamplerParams::default()
-        };
+        let sp = SamplerParams { num_grasps: 4, ..SamplerParams::default() };
         let p = DepthmapParams::default();
         for sg in sample(&mesh, &g.view(), &Gripper::default(), &sp, &mut rng).grasps {
             let a = grasp_features(&g.view(), &sg.contacts, &Point3::origin(), &p).unwrap();
@@ -986,12 +901,7 @@ mod tests {
             };
             assert_eq!(bits(&a), bits(&b));
             for (x, y) in a.iter().zip(&b) {
-                assert!(
-                    x.depth
-                        .iter()
-                        .zip(&y.depth)
-                        .all(|(u, v)| u.to_bits() == v.to_bits())
-                );
+                assert!(x.depth.iter().zip(&y.depth).all(|(u, v)| u.to_bits() == v.to_bits()));
             }
         }
     }
@@ -1019,15 +929,9 @@ mod tests {
         let v = g.view();
         let c = Point3::new(0.04, 0.0, 0.0);
         let p = DepthmapParams::default();
-        assert_eq!(
-            contact_features(&v, &c, &c, &p),
-            Err(FeatureError::AtCenterOfMass)
-        );
+        assert_eq!(contact_features(&v, &c, &c, &p), Err(FeatureError::AtCenterOfMass));
         let nan = Point3::new(f64::NAN, 0.0, 0.0);
-        assert_eq!(
-            contact_features(&v, &nan, &Point3::origin(), &p),
-            Err(FeatureError::NonFinite)
-        );
+        assert_eq!(contact_features(&v, &nan, &Point3::origin(), &p), Err(FeatureError::NonFinite));
         // Far from the object every ray misses.
         let far = Point3::new(0.5, 0.0, 0.0);
         assert_eq!(
@@ -1036,14 +940,8 @@ mod tests {
         );
         for bad in [
             DepthmapParams { size: 1, ..p },
-            DepthmapParams {
-                orient_rays: [9, 0],
-                ..p
-            },
-            DepthmapParams {
-                size: MAX_SIZE + 1,
-                ..p
-            },
+            DepthmapParams { orient_rays: [9, 0], ..p },
+            DepthmapParams { size: MAX_SIZE + 1, ..p },
         ] {
             assert!(matches!(
                 contact_features(&v, &c, &Point3::origin(), &bad),
@@ -1052,29 +950,16 @@ mod tests {
         }
         for bad in [
             DepthmapParams { window: 0.0, ..p },
-            DepthmapParams {
-                standoff: -0.01,
-                ..p
-            },
-            DepthmapParams {
-                max_depth: f64::INFINITY,
-                ..p
-            },
-            DepthmapParams {
-                sigma: f64::NAN,
-                ..p
-            },
+            DepthmapParams { standoff: -0.01, ..p },
+            DepthmapParams { max_depth: f64::INFINITY, ..p },
+            DepthmapParams { sigma: f64::NAN, ..p },
         ] {
             assert!(matches!(
                 contact_features(&v, &c, &Point3::origin(), &bad),
                 Err(FeatureError::BadLength { .. })
             ));
         }
-        let msg = FeatureError::BadSize {
-            field: "size",
-            value: 1,
-        }
-        .to_string();
+        let msg = FeatureError::BadSize { field: "size", value: 1 }.to_string();
         assert_eq!(msg, "depthmap size is 1; use an integer from 2 to 256");
     }
 
@@ -1084,10 +969,7 @@ mod tests {
         // camera looks from the hole outward, so the window shows the concave inner surface
         // (depth rising toward the edges along the tube), not the inside of the material.
         let g = grid(&fixture("torus_R05_r02.off"));
-        let (_, c) = g
-            .view()
-            .find_zero_crossing(&Point3::origin(), &Vector3::x(), 0.1)
-            .unwrap();
+        let (_, c) = g.view().find_zero_crossing(&Point3::origin(), &Vector3::x(), 0.1).unwrap();
         assert!((c.x - 0.03).abs() < 1e-3);
         let (f, frame) = contact_features_with_frame(
             &g.view(),

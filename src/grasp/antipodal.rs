@@ -24,7 +24,12 @@ pub struct SamplerParams {
 
 impl Default for SamplerParams {
     fn default() -> Self {
-        SamplerParams { num_grasps: 250, friction: 0.5, attempts_per_grasp: 20, min_distance: 0.003 }
+        SamplerParams {
+            num_grasps: 250,
+            friction: 0.5,
+            attempts_per_grasp: 20,
+            min_distance: 0.003,
+        }
     }
 }
 
@@ -144,8 +149,13 @@ pub fn sample<V: ?Sized + GridValues, R: Rng>(
             continue;
         }
         // Centre the grasp between its real contacts.
-        let grasp = Grasp { center: nalgebra::center(&contacts[0].point, &contacts[1].point), axis: v };
-        if out.grasps.iter().any(|g| grasp_distance(&g.grasp, &grasp, gripper) < params.min_distance) {
+        let grasp =
+            Grasp { center: nalgebra::center(&contacts[0].point, &contacts[1].point), axis: v };
+        if out
+            .grasps
+            .iter()
+            .any(|g| grasp_distance(&g.grasp, &grasp, gripper) < params.min_distance)
+        {
             out.rejected.duplicate += 1;
             continue;
         }
@@ -163,7 +173,6 @@ pub fn cone_direction<R: Rng>(axis: &Vector3, cos_max: Real, rng: &mut R) -> Vec
     let (t1, t2) = tangent_basis(axis);
     (axis * cos_t + (t1 * phi.cos() + t2 * phi.sin()) * sin_t).normalize()
 }
-
 
 /// Area-weighted uniform sampling of points on the triangles.
 struct SurfaceSampler {

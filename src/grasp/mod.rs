@@ -73,8 +73,10 @@ pub fn close_jaws<V: ?Sized + GridValues>(
     if sdf.value(&start1) <= 0.0 || sdf.value(&start2) <= 0.0 {
         return Err(CloseFailure::TooWide);
     }
-    let (t1, p1) = sdf.find_zero_crossing(&start1, &v, gripper.max_width).ok_or(CloseFailure::Missed)?;
-    let (t2, p2) = sdf.find_zero_crossing(&start2, &(-v), gripper.max_width).ok_or(CloseFailure::Missed)?;
+    let (t1, p1) =
+        sdf.find_zero_crossing(&start1, &v, gripper.max_width).ok_or(CloseFailure::Missed)?;
+    let (t2, p2) =
+        sdf.find_zero_crossing(&start2, &(-v), gripper.max_width).ok_or(CloseFailure::Missed)?;
     if t1 + t2 > gripper.max_width {
         return Err(CloseFailure::Missed);
     }
@@ -94,7 +96,8 @@ pub fn inward_normal<V: ?Sized + GridValues>(sdf: &SdfView<'_, V>, p: &Point3) -
 /// each jaw's closing direction and the contact's inward normal is at most `atan(mu)`.
 pub fn is_antipodal(grasp: &Grasp, contacts: &[Contact; 2], friction: Real) -> bool {
     let cos_max = (1.0 / (1.0 + friction * friction)).sqrt(); // cos(atan(mu))
-    contacts[0].normal.dot(&grasp.axis) >= cos_max && contacts[1].normal.dot(&(-grasp.axis)) >= cos_max
+    contacts[0].normal.dot(&grasp.axis) >= cos_max
+        && contacts[1].normal.dot(&(-grasp.axis)) >= cos_max
 }
 
 /// The moment arms of the contacts about the centre of mass (the canonical origin).

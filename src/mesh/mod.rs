@@ -94,7 +94,8 @@ impl TriMesh {
         }
         edges.sort_unstable();
         edges.len().is_multiple_of(2)
-            && edges.chunks_exact(2).all(|p| p[0] >> 1 == p[1] >> 1 && p[0] & 1 == 0 && p[1] & 1 == 1)
+            && edges
+                .chunks_exact(2)
+                .all(|p| p[0] >> 1 == p[1] >> 1 && p[0] & 1 == 0 && p[1] & 1 == 1)
     }
-
 }

@@ -17,7 +17,9 @@ pub enum PreprocessError {
     AllDegenerate(usize),
     /// Finite coordinates whose spread overflows on the way to the canonical frame (values near
     /// 1e300, or a nearly flat mesh whose rescale is astronomically large).
-    #[error("the coordinates span too wide a range for the canonical frame ({0}); check the mesh's units")]
+    #[error(
+        "the coordinates span too wide a range for the canonical frame ({0}); check the mesh's units"
+    )]
     OutOfRange(&'static str),
 }
 
@@ -115,8 +117,10 @@ pub fn canonicalize(mesh: &TriMesh, scanned: bool) -> Result<Canonical, Preproce
 
     // Centre on the bounding box, then rotate into the PCA frame (x along the largest spread).
     let c0 = bbox.center().coords;
-    let rot = pca_rotation(&mesh.vertices, &c0).ok_or(PreprocessError::OutOfRange("their covariance overflows"))?;
-    let mut moved: Vec<Point3> = mesh.vertices.iter().map(|p| Point3::from(rot * (p.coords - c0))).collect();
+    let rot = pca_rotation(&mesh.vertices, &c0)
+        .ok_or(PreprocessError::OutOfRange("their covariance overflows"))?;
+    let mut moved: Vec<Point3> =
+        mesh.vertices.iter().map(|p| Point3::from(rot * (p.coords - c0))).collect();
     // Resolve the sign ambiguity of the eigenvectors: +z toward the half-space with more vertices,
     // then +x likewise. Each fix is a half-turn, so the frame stays right-handed.
     let mut rot = rot;
@@ -144,7 +148,8 @@ pub fn canonicalize(mesh: &TriMesh, scanned: bool) -> Result<Canonical, Preproce
     let scale = if scanned {
         1.0
     } else {
-        let min_extent = extent.iter().cloned().filter(|&e| e > 0.0).fold(Real::INFINITY, Real::min);
+        let min_extent =
+            extent.iter().cloned().filter(|&e| e > 0.0).fold(Real::INFINITY, Real::min);
         SYNTHETIC_FIT * GRIPPER_WIDTH / min_extent
     };
     for v in moved.iter_mut() {
@@ -245,8 +250,18 @@ mod tests {
             v.push(Point3::from(rot * p + shift));
         }
         let f = vec![
-            [0, 2, 1], [1, 2, 3], [4, 5, 6], [5, 7, 6], [0, 1, 4], [1, 5, 4],
-            [2, 6, 3], [3, 6, 7], [0, 4, 2], [2, 4, 6], [1, 3, 5], [3, 7, 5],
+            [0, 2, 1],
+            [1, 2, 3],
+            [4, 5, 6],
+            [5, 7, 6],
+            [0, 1, 4],
+            [1, 5, 4],
+            [2, 6, 3],
+            [3, 6, 7],
+            [0, 4, 2],
+            [2, 4, 6],
+            [1, 3, 5],
+            [3, 7, 5],
         ];
         TriMesh::new(v, f)
     }
@@ -288,7 +303,8 @@ mod tests {
         // renumbers vertices, so match by position).
         for src in &mesh.vertices {
             let p = Point3::from_homogeneous(can.obj_from_file * src.to_homogeneous()).unwrap();
-            let nearest = can.mesh.vertices.iter().map(|v| (v - p).norm()).fold(Real::INFINITY, Real::min);
+            let nearest =
+                can.mesh.vertices.iter().map(|v| (v - p).norm()).fold(Real::INFINITY, Real::min);
             assert!(nearest < 1e-12, "{p} is {nearest} from the nearest canonical vertex");
         }
         // A proper rotation times the scale.
@@ -326,8 +342,12 @@ mod tests {
     fn cleaning_merges_seams_and_drops_degenerate_faces() {
         // Two triangles of a square, each with its own copy of the shared edge, plus junk.
         let v = vec![
-            Point3::new(0.0, 0.0, 0.0), Point3::new(1.0, 0.0, 0.0), Point3::new(1.0, 1.0, 0.0),
-            Point3::new(0.0, 0.0, 0.0), Point3::new(1.0, 1.0, 0.0), Point3::new(0.0, 1.0, 0.0),
+            Point3::new(0.0, 0.0, 0.0),
+            Point3::new(1.0, 0.0, 0.0),
+            Point3::new(1.0, 1.0, 0.0),
+            Point3::new(0.0, 0.0, 0.0),
+            Point3::new(1.0, 1.0, 0.0),
+            Point3::new(0.0, 1.0, 0.0),
             Point3::new(7.0, 7.0, 7.0), // unused
             Point3::new(2.0, 0.0, 0.0), // collinear with 0 and 1
         ];
@@ -335,7 +355,10 @@ mod tests {
         let (m, s) = clean(&TriMesh::new(v, f)).unwrap();
         assert_eq!(m.vertices.len(), 4);
         assert_eq!(m.faces.len(), 2);
-        assert_eq!(s, CleanStats { degenerate_faces: 2, merged_vertices: 2, unreferenced_vertices: 2 });
+        assert_eq!(
+            s,
+            CleanStats { degenerate_faces: 2, merged_vertices: 2, unreferenced_vertices: 2 }
+        );
     }
 
     #[test]
@@ -351,7 +374,11 @@ mod tests {
 
     #[test]
     fn all_degenerate_is_an_error() {
-        let v = vec![Point3::new(0.0, 0.0, 0.0), Point3::new(1.0, 0.0, 0.0), Point3::new(2.0, 0.0, 0.0)];
+        let v = vec![
+            Point3::new(0.0, 0.0, 0.0),
+            Point3::new(1.0, 0.0, 0.0),
+            Point3::new(2.0, 0.0, 0.0),
+        ];
         let err = canonicalize(&TriMesh::new(v, vec![[0, 1, 2], [0, 0, 0]]), false).unwrap_err();
         assert_eq!(err, PreprocessError::AllDegenerate(2));
     }

@@ -8,14 +8,14 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use super::Progress;
-use crate::grasp::antipodal::{self, SamplerParams};
 use crate::grasp::Gripper;
+use crate::grasp::antipodal::{self, SamplerParams};
 use crate::math::{Point3, Vector3};
 use crate::quality::robust::{self, RobustParams, Uncertainty};
 use crate::quality::{Contact, WrenchParams};
 use crate::records::v1::{
-    GraspParamsRecord, GraspRecord, GraspSetRecord, QualityParamsRecord, QualityRecord, QualitySetRecord, SdfParamsRecord,
-    SdfRecord,
+    GraspParamsRecord, GraspRecord, GraspSetRecord, QualityParamsRecord, QualityRecord,
+    QualitySetRecord, SdfParamsRecord, SdfRecord,
 };
 use crate::sdf::{self, SdfParams};
 use crate::store::{Store, StoreError};
@@ -39,8 +39,14 @@ pub enum Stage {
 }
 
 impl Stage {
-    pub const ALL: &'static [Stage] =
-        &[Stage::Sdf, Stage::Grasps, Stage::Quality, Stage::Features, Stage::Embedding, Stage::Index];
+    pub const ALL: &'static [Stage] = &[
+        Stage::Sdf,
+        Stage::Grasps,
+        Stage::Quality,
+        Stage::Features,
+        Stage::Embedding,
+        Stage::Index,
+    ];
     pub fn name(self) -> &'static str {
         match self {
             Stage::Sdf => "sdf",
@@ -65,7 +71,11 @@ pub struct QualityOptions {
 
 impl Default for QualityOptions {
     fn default() -> Self {
-        QualityOptions { samples: 500, uncertainty: Uncertainty::default(), facets: crate::quality::DEFAULT_CONE_FACETS }
+        QualityOptions {
+            samples: 500,
+            uncertainty: Uncertainty::default(),
+            facets: crate::quality::DEFAULT_CONE_FACETS,
+        }
     }
 }
 
@@ -136,7 +146,11 @@ pub struct BuildReport {
 }
 
 /// Runs the requested stages on the ambient rayon pool (the caller sets `--jobs`).
-pub fn run(store: &Store, opts: &BuildOptions, progress: &dyn Progress) -> Result<BuildReport, StoreError> {
+pub fn run(
+    store: &Store,
+    opts: &BuildOptions,
+    progress: &dyn Progress,
+) -> Result<BuildReport, StoreError> {
     let mut report = BuildReport::default();
     super::shard::record_build_params(store, opts)?;
     for &stage in Stage::ALL.iter().filter(|s| opts.stages.contains(s)) {
@@ -153,7 +167,11 @@ pub fn run(store: &Store, opts: &BuildOptions, progress: &dyn Progress) -> Resul
 }
 
 /// The index stage; shard files leave it to `merge` (see `pipeline::index`).
-fn build_index(store: &Store, opts: &BuildOptions, report: &mut BuildReport) -> Result<(), StoreError> {
+fn build_index(
+    store: &Store,
+    opts: &BuildOptions,
+    report: &mut BuildReport,
+) -> Result<(), StoreError> {
     if store.read()?.meta_str(super::shard::SHARD_KEY)?.is_some() {
         return Ok(());
     }
@@ -172,7 +190,12 @@ fn sdf_params_record(p: &SdfParams) -> SdfParamsRecord {
     SdfParamsRecord { dim: p.dim, padding: p.padding, algorithm: SDF_ALGORITHM }
 }
 
-fn build_sdf(store: &Store, opts: &BuildOptions, progress: &dyn Progress, report: &mut BuildReport) -> Result<(), StoreError> {
+fn build_sdf(
+    store: &Store,
+    opts: &BuildOptions,
+    progress: &dyn Progress,
+    report: &mut BuildReport,
+) -> Result<(), StoreError> {
     let want = sdf_params_record(&opts.sdf);
     // Decide what is missing from one snapshot.
     let todo: Vec<(String, [u8; 32])> = {
@@ -233,7 +256,9 @@ fn build_sdf(store: &Store, opts: &BuildOptions, progress: &dyn Progress, report
                         done += 1;
                     }
                 }
-                Err(error) => report.failed.push(StageFailure { key: key.clone(), stage: Stage::Sdf, error }),
+                Err(error) => {
+                    report.failed.push(StageFailure { key: key.clone(), stage: Stage::Sdf, error })
+                }
             }
             progress.advance(1);
         }
@@ -243,7 +268,10 @@ fn build_sdf(store: &Store, opts: &BuildOptions, progress: &dyn Progress, report
     Ok(())
 }
 
-fn tx_object_hash(tx: &crate::store::WriteTx<'_>, key: &str) -> Result<Option<[u8; 32]>, StoreError> {
+fn tx_object_hash(
+    tx: &crate::store::WriteTx<'_>,
+    key: &str,
+) -> Result<Option<[u8; 32]>, StoreError> {
     Ok(tx.object(key)?.map(|o| o.content_hash))
 }
 
@@ -261,7 +289,11 @@ pub fn grasp_params_record(opts: &BuildOptions) -> GraspParamsRecord {
 }
 
 /// The record of a sampled grasp set, its grasps numbered in sampling order, not yet labelled.
-pub fn grasp_set_record(sampled: &antipodal::Sampled, params: GraspParamsRecord, content_hash: [u8; 32]) -> GraspSetRecord {
+pub fn grasp_set_record(
+    sampled: &antipodal::Sampled,
+    params: GraspParamsRecord,
+    content_hash: [u8; 32],
+) -> GraspSetRecord {
     GraspSetRecord {
         shortfall: sampled.shortfall(params.num_grasps as usize),
         params,
@@ -285,7 +317,12 @@ pub fn grasp_set_record(sampled: &antipodal::Sampled, params: GraspParamsRecord,
     }
 }
 
-fn build_grasps(store: &Store, opts: &BuildOptions, progress: &dyn Progress, report: &mut BuildReport) -> Result<(), StoreError> {
+fn build_grasps(
+    store: &Store,
+    opts: &BuildOptions,
+    progress: &dyn Progress,
+    report: &mut BuildReport,
+) -> Result<(), StoreError> {
     let want = grasp_params_record(opts);
     // Objects whose grid is current and whose grasp set is missing or stale.
     let (todo, total) = {
@@ -336,7 +373,8 @@ fn build_grasps(store: &Store, opts: &BuildOptions, progress: &dyn Progress, rep
                     let grid = grid.as_ref().map_err(|e| e.clone())?;
                     let view = grid.view().map_err(|e| e.to_string())?;
                     let mut rng = object_rng(opts.seed, hash, "grasps", 0);
-                    let sampled = antipodal::sample(mesh, &view, &opts.gripper, &opts.sampler, &mut rng);
+                    let sampled =
+                        antipodal::sample(mesh, &view, &opts.gripper, &opts.sampler, &mut rng);
                     Ok(grasp_set_record(&sampled, want.clone(), *hash))
                 })
                 .collect()
@@ -351,7 +389,11 @@ fn build_grasps(store: &Store, opts: &BuildOptions, progress: &dyn Progress, rep
                         done += 1;
                     }
                 }
-                Err(error) => report.failed.push(StageFailure { key: key.clone(), stage: Stage::Grasps, error }),
+                Err(error) => report.failed.push(StageFailure {
+                    key: key.clone(),
+                    stage: Stage::Grasps,
+                    error,
+                }),
             }
             progress.advance(1);
         }
@@ -361,7 +403,11 @@ fn build_grasps(store: &Store, opts: &BuildOptions, progress: &dyn Progress, rep
     Ok(())
 }
 
-fn quality_params_record(opts: &BuildOptions, torque_scale: f64, torsional: f64) -> QualityParamsRecord {
+fn quality_params_record(
+    opts: &BuildOptions,
+    torque_scale: f64,
+    torsional: f64,
+) -> QualityParamsRecord {
     let u = &opts.quality.uncertainty;
     QualityParamsRecord {
         samples: opts.quality.samples as u32,
@@ -392,7 +438,10 @@ pub fn label_grasps<V: ?Sized + crate::sdf::GridValues + Sync>(
     torque_scale: f64,
     opts: &BuildOptions,
 ) -> QualitySetRecord {
-    let wrench = WrenchParams { cone_facets: opts.quality.facets, ..WrenchParams::new(Point3::origin(), torque_scale) };
+    let wrench = WrenchParams {
+        cone_facets: opts.quality.facets,
+        ..WrenchParams::new(Point3::origin(), torque_scale)
+    };
     let params = RobustParams {
         samples: opts.quality.samples,
         friction: opts.sampler.friction,
@@ -404,16 +453,32 @@ pub fn label_grasps<V: ?Sized + crate::sdf::GridValues + Sync>(
         .grasps
         .par_iter()
         .map(|g| {
-            let grasp = crate::grasp::Grasp { center: Point3::from(g.center), axis: Vector3::from(g.axis) };
+            let grasp =
+                crate::grasp::Grasp { center: Point3::from(g.center), axis: Vector3::from(g.axis) };
             let mut rng = object_rng(opts.seed, &set.content_hash, "quality", g.id as u64);
             let (z, n) = robust::robust_closure(view, &grasp, &params, &mut rng);
-            let c = |i: usize| Contact::new(Point3::from(g.contacts[i]), Vector3::from(g.normals[i]));
+            let c =
+                |i: usize| Contact::new(Point3::from(g.contacts[i]), Vector3::from(g.normals[i]));
             let (closure, epsilon) =
-                crate::quality::grasp_closure(&c(0), &c(1), opts.sampler.friction, &wrench).unwrap_or((false, 0.0));
-            QualityRecord { successes: z, samples: n, pf: if n > 0 { z as f64 / n as f64 } else { 0.0 }, epsilon, closure }
+                crate::quality::grasp_closure(&c(0), &c(1), opts.sampler.friction, &wrench)
+                    .unwrap_or((false, 0.0));
+            QualityRecord {
+                successes: z,
+                samples: n,
+                pf: if n > 0 { z as f64 / n as f64 } else { 0.0 },
+                epsilon,
+                closure,
+            }
         })
         .collect();
-    QualitySetRecord { params: quality_params_record(opts, torque_scale, wrench.torsion.gamma(opts.sampler.friction)), labels }
+    QualitySetRecord {
+        params: quality_params_record(
+            opts,
+            torque_scale,
+            wrench.torsion.gamma(opts.sampler.friction),
+        ),
+        labels,
+    }
 }
 
 /// The torque scaling length of an object: the largest distance from its centre of mass (the
@@ -422,7 +487,12 @@ pub fn torque_scale(mesh: &crate::mesh::TriMesh) -> f64 {
     mesh.vertices.iter().map(|v| v.coords.norm()).fold(0.0, f64::max).max(1e-6)
 }
 
-fn build_quality(store: &Store, opts: &BuildOptions, progress: &dyn Progress, report: &mut BuildReport) -> Result<(), StoreError> {
+fn build_quality(
+    store: &Store,
+    opts: &BuildOptions,
+    progress: &dyn Progress,
+    report: &mut BuildReport,
+) -> Result<(), StoreError> {
     let want = quality_params_record(opts, 0.0, 0.0);
     let (todo, total) = {
         let r = store.read()?;
@@ -430,7 +500,8 @@ fn build_quality(store: &Store, opts: &BuildOptions, progress: &dyn Progress, re
         let mut todo = Vec::new();
         for o in &objects {
             if let Ok(Some(set)) = r.grasps(&o.key) {
-                let current = set.quality.as_ref().is_some_and(|q| quality_current(&q.params, &want));
+                let current =
+                    set.quality.as_ref().is_some_and(|q| quality_current(&q.params, &want));
                 if set.content_hash == o.content_hash && !current {
                     todo.push(o.key.clone());
                 }
@@ -446,9 +517,13 @@ fn build_quality(store: &Store, opts: &BuildOptions, progress: &dyn Progress, re
             let r = store.read()?;
             let (Some(mesh), Some(mut set)) = (r.mesh(key)?, r.grasps(key)?) else { continue };
             let sdfs = r.sdfs()?;
-            
+
             match sdfs.get(key)? {
-                Some(g) => match g.record().map_err(|e| e.to_string()).and_then(|rec| rec.view().map_err(|e| e.to_string())) {
+                Some(g) => match g
+                    .record()
+                    .map_err(|e| e.to_string())
+                    .and_then(|rec| rec.view().map_err(|e| e.to_string()))
+                {
                     Ok(view) => {
                         set.quality = Some(label_grasps(&view, &set, torque_scale(&mesh), opts));
                         Ok(set)
@@ -467,7 +542,9 @@ fn build_quality(store: &Store, opts: &BuildOptions, progress: &dyn Progress, re
                     done += 1;
                 }
             }
-            Err(error) => report.failed.push(StageFailure { key: key.clone(), stage: Stage::Quality, error }),
+            Err(error) => {
+                report.failed.push(StageFailure { key: key.clone(), stage: Stage::Quality, error })
+            }
         }
         progress.advance(1);
     }

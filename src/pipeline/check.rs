@@ -23,7 +23,8 @@ pub fn run(r: &ReadTx) -> Result<CheckReport, StoreError> {
     let mut rep = CheckReport::default();
     let meta = r.meta()?;
     if meta.schema_version != SCHEMA_VERSION {
-        rep.problems.push(format!("schema version is {}, expected {SCHEMA_VERSION}", meta.schema_version));
+        rep.problems
+            .push(format!("schema version is {}, expected {SCHEMA_VERSION}", meta.schema_version));
     }
     let objects = r.objects_checked()?;
     rep.objects = objects.len() as u64;
@@ -46,7 +47,9 @@ pub fn run(r: &ReadTx) -> Result<CheckReport, StoreError> {
         }
         match r.mesh(&key) {
             Ok(Some(mesh)) => {
-                if mesh.vertices.len() as u64 != rec.stats.vertices || mesh.faces.len() as u64 != rec.stats.faces {
+                if mesh.vertices.len() as u64 != rec.stats.vertices
+                    || mesh.faces.len() as u64 != rec.stats.faces
+                {
                     rep.problems.push(format!(
                         "object {key}: its mesh has {} vertices and {} faces but the record says {} and {}",
                         mesh.vertices.len(),
@@ -69,9 +72,9 @@ pub fn run(r: &ReadTx) -> Result<CheckReport, StoreError> {
         match (guard.record(), r.object(&key)) {
             (Err(e), _) => rep.problems.push(e.to_string()),
             (Ok(_), Ok(None)) => rep.problems.push(format!("sdf {key} belongs to no object")),
-            (Ok(g), Ok(Some(o))) if g.content_hash != o.content_hash => {
-                rep.problems.push(format!("sdf {key} was computed from another version of the object"))
-            }
+            (Ok(g), Ok(Some(o))) if g.content_hash != o.content_hash => rep
+                .problems
+                .push(format!("sdf {key} was computed from another version of the object")),
             (Ok(g), _) if g.values.iter().any(|v| !v.to_native().is_finite()) => {
                 rep.problems.push(format!("sdf {key} holds a value that is not finite"))
             }
@@ -89,16 +92,20 @@ pub fn run(r: &ReadTx) -> Result<CheckReport, StoreError> {
         };
         match r.object(&key) {
             Ok(None) => rep.problems.push(format!("grasps {key} belong to no object")),
-            Ok(Some(o)) if o.content_hash != set.content_hash => {
-                rep.problems.push(format!("grasps {key} were sampled from another version of the object"))
-            }
+            Ok(Some(o)) if o.content_hash != set.content_hash => rep
+                .problems
+                .push(format!("grasps {key} were sampled from another version of the object")),
             _ => {}
         }
         if set.grasps.iter().enumerate().any(|(i, g)| g.id as usize != i) {
             rep.problems.push(format!("grasps {key}: ids are not 0..{}", set.grasps.len()));
         }
         let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
-        if set.grasps.iter().any(|g| !finite(&g.center) || !finite(&g.axis) || !(g.width.is_finite())) {
+        if set
+            .grasps
+            .iter()
+            .any(|g| !finite(&g.center) || !finite(&g.axis) || !(g.width.is_finite()))
+        {
             rep.problems.push(format!("grasps {key}: a grasp holds a value that is not finite"));
         }
         if let Some(q) = &set.quality {
@@ -109,8 +116,13 @@ pub fn run(r: &ReadTx) -> Result<CheckReport, StoreError> {
                     set.grasps.len()
                 ));
             }
-            if q.labels.iter().any(|l| l.successes > l.samples || (l.pf - l.successes as f64 / l.samples.max(1) as f64).abs() > 1e-12) {
-                rep.problems.push(format!("grasps {key}: a label's P_F does not equal successes / samples"));
+            if q.labels.iter().any(|l| {
+                l.successes > l.samples
+                    || (l.pf - l.successes as f64 / l.samples.max(1) as f64).abs() > 1e-12
+            }) {
+                rep.problems.push(format!(
+                    "grasps {key}: a label's P_F does not equal successes / samples"
+                ));
             }
         }
     }
@@ -138,13 +150,15 @@ fn check_features(r: &ReadTx, rep: &mut CheckReport) -> Result<(), StoreError> {
         };
         match (r.object(&key), r.grasps(&key)) {
             (Ok(None), _) => rep.problems.push(format!("features {key} belong to no object")),
-            (Ok(Some(o)), _) if o.content_hash != f.content_hash => {
-                rep.problems.push(format!("features {key} were computed from another version of the object"))
+            (Ok(Some(o)), _) if o.content_hash != f.content_hash => rep
+                .problems
+                .push(format!("features {key} were computed from another version of the object")),
+            (_, Ok(Some(set))) if super::features::grasps_hash(&set.grasps) != f.grasps_hash => rep
+                .problems
+                .push(format!("features {key} describe other grasps than the stored ones")),
+            (_, Ok(None)) => {
+                rep.problems.push(format!("features {key} exist but the object has no grasps"))
             }
-            (_, Ok(Some(set))) if super::features::grasps_hash(&set.grasps) != f.grasps_hash => {
-                rep.problems.push(format!("features {key} describe other grasps than the stored ones"))
-            }
-            (_, Ok(None)) => rep.problems.push(format!("features {key} exist but the object has no grasps")),
             _ => {}
         }
         if f.values.iter().any(|v| !v.is_finite()) {
@@ -176,21 +190,27 @@ fn check_similarity(r: &ReadTx, rep: &mut CheckReport) -> Result<(), StoreError>
         };
         match r.object(&key) {
             Ok(None) => rep.problems.push(format!("embedding {key} belongs to no object")),
-            Ok(Some(o)) if o.content_hash != e.content_hash => {
-                rep.problems.push(format!("embedding {key} was computed from another version of the object"))
-            }
+            Ok(Some(o)) if o.content_hash != e.content_hash => rep
+                .problems
+                .push(format!("embedding {key} was computed from another version of the object")),
             _ => {}
         }
         if e.pooled.iter().chain(&e.embedding).any(|v| !v.is_finite()) {
             rep.problems.push(format!("embedding {key} holds a value that is not finite"));
         }
         if e.pca_id.is_some() && e.embedding.len() != crate::embed::EMBED_DIM {
-            rep.problems.push(format!("embedding {key} has {} values, not {}", e.embedding.len(), crate::embed::EMBED_DIM));
+            rep.problems.push(format!(
+                "embedding {key} has {} values, not {}",
+                e.embedding.len(),
+                crate::embed::EMBED_DIM
+            ));
         }
         if let Some(s) = &sim
-            && e.pca_id.as_deref() == Some(s.pca_id.as_str()) && e.model_id == s.model_id {
-                projected.insert(key);
-            }
+            && e.pca_id.as_deref() == Some(s.pca_id.as_str())
+            && e.model_id == s.model_id
+        {
+            projected.insert(key);
+        }
     }
     let Some(s) = sim else { return Ok(()) };
     let pca = match crate::embed::pca::Pca::from_bytes(&s.pca) {
@@ -201,7 +221,8 @@ fn check_similarity(r: &ReadTx, rep: &mut CheckReport) -> Result<(), StoreError>
         }
     };
     if pca.id() != s.pca_id {
-        rep.problems.push("similarity index: its PCA does not match the id it is stored under".into());
+        rep.problems
+            .push("similarity index: its PCA does not match the id it is stored under".into());
     }
     let index = match crate::embed::hnsw::Index::from_bytes(&s.hnsw) {
         Ok(i) => i,
@@ -211,7 +232,11 @@ fn check_similarity(r: &ReadTx, rep: &mut CheckReport) -> Result<(), StoreError>
         }
     };
     if index.len() != s.keys.len() {
-        rep.problems.push(format!("similarity index: {} graph items for {} keys", index.len(), s.keys.len()));
+        rep.problems.push(format!(
+            "similarity index: {} graph items for {} keys",
+            index.len(),
+            s.keys.len()
+        ));
     }
     let mut indexed = BTreeSet::new();
     for (i, key) in s.keys.iter().enumerate() {
@@ -221,11 +246,17 @@ fn check_similarity(r: &ReadTx, rep: &mut CheckReport) -> Result<(), StoreError>
         }
         let stored = r.embedding(key).ok().flatten();
         match (index.vector(i as u64), stored) {
-            (None, _) => rep.problems.push(format!("similarity index: item {i} ({key}) is missing from the graph")),
-            (_, None) => rep.problems.push(format!("similarity index: {key} has no embedding (removed since? run `dexnet build`)")),
+            (None, _) => rep
+                .problems
+                .push(format!("similarity index: item {i} ({key}) is missing from the graph")),
+            (_, None) => rep.problems.push(format!(
+                "similarity index: {key} has no embedding (removed since? run `dexnet build`)"
+            )),
             (Some(v), Some(e)) => {
                 if e.pca_id.as_deref() != Some(s.pca_id.as_str()) || v != e.embedding.as_slice() {
-                    rep.problems.push(format!("similarity index: {key}'s vector differs from its stored embedding"));
+                    rep.problems.push(format!(
+                        "similarity index: {key}'s vector differs from its stored embedding"
+                    ));
                 }
             }
         }

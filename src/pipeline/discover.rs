@@ -90,7 +90,10 @@ pub fn discover(paths: &[PathBuf], layout: Layout, opts: &DiscoverOptions) -> Di
         let meta = match std::fs::metadata(path) {
             Ok(m) => m,
             Err(e) => {
-                d.rejected.push(Rejected { path: path.clone(), error: format!("cannot read it: {}", io_reason(&e)) });
+                d.rejected.push(Rejected {
+                    path: path.clone(),
+                    error: format!("cannot read it: {}", io_reason(&e)),
+                });
                 continue;
             }
         };
@@ -122,7 +125,8 @@ pub fn discover(paths: &[PathBuf], layout: Layout, opts: &DiscoverOptions) -> Di
             })
             .collect();
         let distinct: std::collections::BTreeSet<&String> = with_ext.iter().flatten().collect();
-        if distinct.len() == idx.len() && !distinct.iter().any(|k| by_key.contains_key(k.as_str())) {
+        if distinct.len() == idx.len() && !distinct.iter().any(|k| by_key.contains_key(k.as_str()))
+        {
             for (&i, k) in idx.iter().zip(with_ext) {
                 d.candidates[i].key = k.unwrap_or_default();
             }
@@ -130,11 +134,17 @@ pub fn discover(paths: &[PathBuf], layout: Layout, opts: &DiscoverOptions) -> Di
         }
         for &i in idx {
             drop[i] = true;
-            let others: Vec<String> =
-                idx.iter().filter(|&&j| j != i).map(|&j| d.candidates[j].path.display().to_string()).collect();
+            let others: Vec<String> = idx
+                .iter()
+                .filter(|&&j| j != i)
+                .map(|&j| d.candidates[j].path.display().to_string())
+                .collect();
             d.rejected.push(Rejected {
                 path: d.candidates[i].path.clone(),
-                error: format!("key {key:?} is also the key of {}; import them separately", others.join(", ")),
+                error: format!(
+                    "key {key:?} is also the key of {}; import them separately",
+                    others.join(", ")
+                ),
             });
         }
     }
@@ -158,14 +168,18 @@ fn dir_name(path: &Path) -> String {
 
 fn single_file(path: &Path, layout: Layout, d: &mut Discovery) {
     if Format::from_path(path).is_none() {
-        d.rejected.push(Rejected { path: path.into(), error: "not a mesh file (expected .obj, .off, .ply or .stl)".into() });
+        d.rejected.push(Rejected {
+            path: path.into(),
+            error: "not a mesh file (expected .obj, .off, .ply or .stl)".into(),
+        });
         return;
     }
     let parent = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
     let stem = match path.file_stem().and_then(|s| s.to_str()) {
         Some(s) => s.to_string(),
         None => {
-            d.rejected.push(Rejected { path: path.into(), error: "file name is not valid UTF-8".into() });
+            d.rejected
+                .push(Rejected { path: path.into(), error: "file name is not valid UTF-8".into() });
             return;
         }
     };
@@ -191,7 +205,10 @@ fn entries(dir: &Path, d: &mut Discovery) -> Vec<PathBuf> {
     let rd = match std::fs::read_dir(dir) {
         Ok(rd) => rd,
         Err(e) => {
-            d.rejected.push(Rejected { path: dir.into(), error: format!("cannot list the folder: {}", io_reason(&e)) });
+            d.rejected.push(Rejected {
+                path: dir.into(),
+                error: format!("cannot list the folder: {}", io_reason(&e)),
+            });
             return Vec::new();
         }
     };
@@ -207,10 +224,18 @@ fn is_mesh_name(p: &Path) -> bool {
 fn detect(dir: &Path, d: &mut Discovery) -> Option<Layout> {
     let items = entries(dir, d);
     let subdirs: Vec<&PathBuf> = items.iter().filter(|p| p.is_dir()).collect();
-    if items.iter().any(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("cla")) && p.is_file()) {
-        return Some(if dir_name(dir).eq_ignore_ascii_case("shrec") { Layout::Shrec } else { Layout::Psb });
+    if items
+        .iter()
+        .any(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("cla")) && p.is_file())
+    {
+        return Some(if dir_name(dir).eq_ignore_ascii_case("shrec") {
+            Layout::Shrec
+        } else {
+            Layout::Psb
+        });
     }
-    let ycb_like = |s: &PathBuf| ["google_16k", "tsdf", "poisson"].iter().any(|m| s.join(m).is_dir());
+    let ycb_like =
+        |s: &PathBuf| ["google_16k", "tsdf", "poisson"].iter().any(|m| s.join(m).is_dir());
     if !subdirs.is_empty() && subdirs.iter().any(|s| ycb_like(s)) {
         return Some(Layout::Ycb);
     }
@@ -229,9 +254,13 @@ fn walk_root(dir: &Path, layout: Layout, classes: Option<&Classes>, d: &mut Disc
         Layout::Auto => match detect(dir, d) {
             Some(l) => walk_root(dir, l, classes, d),
             None => {
-                let subdirs: Vec<PathBuf> = entries(dir, d).into_iter().filter(|p| p.is_dir()).collect();
+                let subdirs: Vec<PathBuf> =
+                    entries(dir, d).into_iter().filter(|p| p.is_dir()).collect();
                 if subdirs.is_empty() {
-                    d.rejected.push(Rejected { path: dir.into(), error: "no mesh files in this folder".into() });
+                    d.rejected.push(Rejected {
+                        path: dir.into(),
+                        error: "no mesh files in this folder".into(),
+                    });
                 }
                 for s in subdirs {
                     walk_auto_child(&s, classes, d);
@@ -265,7 +294,8 @@ fn mesh_file_or_reject(p: &Path, d: &mut Discovery) -> bool {
         return false;
     }
     if p.is_dir() {
-        d.rejected.push(Rejected { path: p.into(), error: "is a directory, not a mesh file".into() });
+        d.rejected
+            .push(Rejected { path: p.into(), error: "is a directory, not a mesh file".into() });
         return false;
     }
     true
@@ -291,7 +321,9 @@ fn walk_flat(root: &Path, dir: &Path, dataset: &str, d: &mut Discovery) {
                     split: None,
                     scanned: false,
                 }),
-                None => d.rejected.push(Rejected { path: p, error: "file name is not valid UTF-8".into() }),
+                None => d
+                    .rejected
+                    .push(Rejected { path: p, error: "file name is not valid UTF-8".into() }),
             }
         }
     }
@@ -299,7 +331,10 @@ fn walk_flat(root: &Path, dir: &Path, dataset: &str, d: &mut Discovery) {
 
 /// The numeric id of `PSB_123`, `M123` or `m123`.
 fn psb_id(stem: &str) -> Option<&str> {
-    let digits = stem.strip_prefix("PSB_").or_else(|| stem.strip_prefix('M')).or_else(|| stem.strip_prefix('m'))?;
+    let digits = stem
+        .strip_prefix("PSB_")
+        .or_else(|| stem.strip_prefix('M'))
+        .or_else(|| stem.strip_prefix('m'))?;
     (!digits.is_empty() && digits.bytes().all(|b| b.is_ascii_digit())).then_some(digits)
 }
 
@@ -308,9 +343,9 @@ fn walk_psb(dir: &Path, layout: Layout, classes: Option<&Classes>, d: &mut Disco
     let classes = match classes {
         Some(c) => Some(c),
         None => {
-            let cla = entries(dir, d)
-                .into_iter()
-                .find(|p| p.is_file() && p.extension().is_some_and(|e| e.eq_ignore_ascii_case("cla")));
+            let cla = entries(dir, d).into_iter().find(|p| {
+                p.is_file() && p.extension().is_some_and(|e| e.eq_ignore_ascii_case("cla"))
+            });
             found = match cla.map(|p| (read_classes(&p), p)) {
                 Some((Ok(c), _)) => Some(c),
                 Some((Err(e), p)) => {
@@ -357,7 +392,8 @@ fn walk_modelnet(dir: &Path, d: &mut Discovery) {
                     continue;
                 }
                 let Some(stem) = p.file_stem().and_then(|s| s.to_str()).map(str::to_string) else {
-                    d.rejected.push(Rejected { path: p, error: "file name is not valid UTF-8".into() });
+                    d.rejected
+                        .push(Rejected { path: p, error: "file name is not valid UTF-8".into() });
                     continue;
                 };
                 d.candidates.push(Candidate {
@@ -384,7 +420,9 @@ fn walk_ycb(dir: &Path, d: &mut Discovery) {
             }
             let files = entries(&sub_dir, d);
             for pref in ["textured.obj", "nontextured.ply", "nontextured.stl"] {
-                if let Some(p) = files.iter().find(|p| p.file_name().is_some_and(|n| n == pref) && p.is_file()) {
+                if let Some(p) =
+                    files.iter().find(|p| p.file_name().is_some_and(|n| n == pref) && p.is_file())
+                {
                     chosen = Some(p.clone());
                     break 'outer;
                 }
@@ -417,7 +455,8 @@ pub type Classes = BTreeMap<String, String>;
 /// Reads a PSB-format `.cla` file: `PSB 1`, then `numClasses numModels`, then for each class a
 /// line `name parent count` followed by `count` model ids.
 pub fn read_classes(path: &Path) -> Result<Classes, String> {
-    let text = std::fs::read(path).map_err(|e| format!("cannot read the class file: {}", io_reason(&e)))?;
+    let text = std::fs::read(path)
+        .map_err(|e| format!("cannot read the class file: {}", io_reason(&e)))?;
     let text = String::from_utf8_lossy(&text);
     let mut tokens = text.split_whitespace();
     let bad = |what: &str| format!("not a PSB class file: {what}");
@@ -425,18 +464,24 @@ pub fn read_classes(path: &Path) -> Result<Classes, String> {
         return Err(bad("the first word is not PSB"));
     }
     tokens.next().ok_or_else(|| bad("no version"))?;
-    let n_classes: usize = tokens.next().and_then(|t| t.parse().ok()).ok_or_else(|| bad("no class count"))?;
-    let _n_models: usize = tokens.next().and_then(|t| t.parse().ok()).ok_or_else(|| bad("no model count"))?;
+    let n_classes: usize =
+        tokens.next().and_then(|t| t.parse().ok()).ok_or_else(|| bad("no class count"))?;
+    let _n_models: usize =
+        tokens.next().and_then(|t| t.parse().ok()).ok_or_else(|| bad("no model count"))?;
     let mut out = Classes::new();
     for c in 0..n_classes {
-        let name = tokens.next().ok_or_else(|| bad(&format!("class {} of {n_classes} is missing", c + 1)))?;
+        let name = tokens
+            .next()
+            .ok_or_else(|| bad(&format!("class {} of {n_classes} is missing", c + 1)))?;
         let _parent = tokens.next().ok_or_else(|| bad(&format!("class {name} has no parent")))?;
         let count: usize = tokens
             .next()
             .and_then(|t| t.parse().ok())
             .ok_or_else(|| bad(&format!("class {name} has no model count")))?;
         for _ in 0..count {
-            let id = tokens.next().ok_or_else(|| bad(&format!("class {name} lists fewer than {count} models")))?;
+            let id = tokens
+                .next()
+                .ok_or_else(|| bad(&format!("class {name} lists fewer than {count} models")))?;
             out.insert(id.to_string(), name.to_string());
         }
     }

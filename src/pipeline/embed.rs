@@ -13,8 +13,8 @@ use rayon::prelude::*;
 
 use super::Progress;
 use super::build::{BuildOptions, BuildReport, Stage, StageFailure};
-use crate::embed::model::{CnnModel, ModelError, SHIPPED_MODEL, SHIPPED_MODEL_NAME};
 use crate::embed::Embedder;
+use crate::embed::model::{CnnModel, ModelError, SHIPPED_MODEL, SHIPPED_MODEL_NAME};
 use crate::records::v1::{EmbeddingRecord, ModelRecord};
 use crate::store::{ReadTx, Store, StoreError};
 
@@ -39,12 +39,19 @@ pub struct ModelSource {
 
 impl ModelSource {
     pub fn shipped() -> ModelSource {
-        ModelSource { id: shipped_model_id(), name: SHIPPED_MODEL_NAME.into(), bytes: SHIPPED_MODEL.into() }
+        ModelSource {
+            id: shipped_model_id(),
+            name: SHIPPED_MODEL_NAME.into(),
+            bytes: SHIPPED_MODEL.into(),
+        }
     }
 
     pub fn from_file(path: &Path) -> Result<ModelSource, ModelError> {
-        let bytes = std::fs::read(path).map_err(|source| ModelError::Read { path: path.to_path_buf(), source })?;
-        let name = path.file_stem().map_or_else(|| path.display().to_string(), |s| s.to_string_lossy().into_owned());
+        let bytes = std::fs::read(path)
+            .map_err(|source| ModelError::Read { path: path.to_path_buf(), source })?;
+        let name = path
+            .file_stem()
+            .map_or_else(|| path.display().to_string(), |s| s.to_string_lossy().into_owned());
         Ok(ModelSource { id: crate::embed::pca::short_hash(&bytes), name, bytes: bytes.into() })
     }
 
@@ -57,11 +64,19 @@ impl ModelSource {
         match r.model(&id)? {
             Some(m) => {
                 if crate::embed::pca::short_hash(&m.onnx) != m.id || m.id != id {
-                    return Err(StoreError::corrupt("models", &id, "its bytes do not match its id"));
+                    return Err(StoreError::corrupt(
+                        "models",
+                        &id,
+                        "its bytes do not match its id",
+                    ));
                 }
                 Ok(ModelSource { id: m.id, name: m.name, bytes: m.onnx.into() })
             }
-            None => Err(StoreError::corrupt("meta", MODEL_KEY, format!("names model {id}, which is not in the models table"))),
+            None => Err(StoreError::corrupt(
+                "meta",
+                MODEL_KEY,
+                format!("names model {id}, which is not in the models table"),
+            )),
         }
     }
 
@@ -81,7 +96,11 @@ pub fn set_model(store: &Store, model: &ModelSource) -> Result<(), StoreError> {
     }
     let mut tx = store.write()?;
     if model.id != shipped_model_id() {
-        tx.put_model(&ModelRecord { id: model.id.clone(), name: model.name.clone(), onnx: model.bytes.to_vec() })?;
+        tx.put_model(&ModelRecord {
+            id: model.id.clone(),
+            name: model.name.clone(),
+            onnx: model.bytes.to_vec(),
+        })?;
     }
     tx.set_meta_str(MODEL_KEY, &model.id)?;
     tx.commit()?;
@@ -110,10 +129,17 @@ impl Pool {
 }
 
 /// One object's pooled features with `embedder`.
-pub fn embedding_record(embedder: &mut Embedder, mesh: &crate::mesh::TriMesh, content_hash: [u8; 32]) -> Result<EmbeddingRecord, String> {
+pub fn embedding_record(
+    embedder: &mut Embedder,
+    mesh: &crate::mesh::TriMesh,
+    content_hash: [u8; 32],
+) -> Result<EmbeddingRecord, String> {
     let pooled = embedder.pooled_features(mesh).map_err(|e| e.to_string())?;
     if pooled.is_empty() || pooled.iter().any(|x| !x.is_finite()) {
-        return Err(format!("model {} gave features that are not finite numbers", embedder.model.name()));
+        return Err(format!(
+            "model {} gave features that are not finite numbers",
+            embedder.model.name()
+        ));
     }
     Ok(EmbeddingRecord {
         content_hash,
@@ -126,7 +152,12 @@ pub fn embedding_record(embedder: &mut Embedder, mesh: &crate::mesh::TriMesh, co
     })
 }
 
-pub(super) fn build(store: &Store, opts: &BuildOptions, progress: &dyn Progress, report: &mut BuildReport) -> Result<(), StoreError> {
+pub(super) fn build(
+    store: &Store,
+    opts: &BuildOptions,
+    progress: &dyn Progress,
+    report: &mut BuildReport,
+) -> Result<(), StoreError> {
     let source = match &opts.model {
         Some(path) => match ModelSource::from_file(path) {
             Ok(s) => s,
@@ -188,7 +219,11 @@ pub(super) fn build(store: &Store, opts: &BuildOptions, progress: &dyn Progress,
                         done += 1;
                     }
                 }
-                Err(error) => report.failed.push(StageFailure { key: key.clone(), stage: Stage::Embedding, error }),
+                Err(error) => report.failed.push(StageFailure {
+                    key: key.clone(),
+                    stage: Stage::Embedding,
+                    error,
+                }),
             }
             progress.advance(1);
         }

@@ -152,9 +152,11 @@ fn eligible(r: &ReadTx, sim: &Similarity) -> Result<Vec<String>, PlanSetupError>
     let mut keys = Vec::new();
     for k in &sim.record.keys {
         if let Ok(Some(set)) = r.grasps(k)
-            && set.quality.is_some() && !set.grasps.is_empty() {
-                keys.push(k.clone());
-            }
+            && set.quality.is_some()
+            && !set.grasps.is_empty()
+        {
+            keys.push(k.clone());
+        }
     }
     keys.sort();
     Ok(keys)
@@ -165,17 +167,29 @@ fn load(r: &ReadTx, sim: &Similarity, key: &str) -> Result<PlanObject, PlanSetup
 }
 
 /// Fits the bandwidths on the validation objects and stores them in the database.
-pub fn fit_and_store(store: &Store, split: &Split, neighbors: usize) -> Result<crate::planner::fit::Fit, PlanSetupError> {
+pub fn fit_and_store(
+    store: &Store,
+    split: &Split,
+    neighbors: usize,
+) -> Result<crate::planner::fit::Fit, PlanSetupError> {
     let fit = {
         let r = store.read()?;
         let sim = Similarity::load(&r, &store.path().display().to_string()).map_err(query_error)?;
-        let prior: std::collections::HashSet<&str> = split.prior.iter().map(String::as_str).collect();
+        let prior: std::collections::HashSet<&str> =
+            split.prior.iter().map(String::as_str).collect();
         let mut objects = Vec::new();
         for key in &split.validation {
             let obj = load(&r, &sim, key)?;
             let Some(counts) = obj.counts.clone() else { continue };
-            let priors = plan::priors(&r, &sim, &obj.features.embedding, neighbors, Some(key), &|k| prior.contains(k))?;
-            objects.push(ValidationObject { features: obj.features, counts, priors: priors.into_iter().map(|p| p.2).collect() });
+            let priors =
+                plan::priors(&r, &sim, &obj.features.embedding, neighbors, Some(key), &|k| {
+                    prior.contains(k)
+                })?;
+            objects.push(ValidationObject {
+                features: obj.features,
+                counts,
+                priors: priors.into_iter().map(|p| p.2).collect(),
+            });
         }
         fit_bandwidths(&objects, &FitOptions::default())?
     };
@@ -195,7 +209,11 @@ pub fn fit_and_store(store: &Store, split: &Split, neighbors: usize) -> Result<c
 fn query_error(e: super::index::QueryError) -> PlanSetupError {
     match e {
         super::index::QueryError::Store(s) => PlanSetupError::Store(s),
-        other => PlanSetupError::Store(crate::store::StoreError::corrupt("similarity", crate::store::tables::SIMILARITY_KEY, other)),
+        other => PlanSetupError::Store(crate::store::StoreError::corrupt(
+            "similarity",
+            crate::store::tables::SIMILARITY_KEY,
+            other,
+        )),
     }
 }
 
@@ -210,7 +228,10 @@ pub fn dataset_split(store: &Store, opts: &ExperimentOptions) -> Result<Split, P
 /// the grasps with even ids are predicted from those with odd ids (their stored P_F as one
 /// pseudo-observation each, as priors are), by the same beta-binomial likelihood as the
 /// cross-object fit. The shape term compares an object with itself, so `C_s` stays unfitted.
-pub fn fit_within(store: &Store, split: &Split) -> Result<crate::planner::fit::Fit, PlanSetupError> {
+pub fn fit_within(
+    store: &Store,
+    split: &Split,
+) -> Result<crate::planner::fit::Fit, PlanSetupError> {
     use crate::planner::kernel::{ObjectFeatures, PriorObject};
     let r = store.read()?;
     let sim = Similarity::load(&r, &store.path().display().to_string()).map_err(query_error)?;
@@ -218,8 +239,17 @@ pub fn fit_within(store: &Store, split: &Split) -> Result<crate::planner::fit::F
     for key in &split.validation {
         let obj = load(&r, &sim, key)?;
         let Some(counts) = obj.counts.clone() else { continue };
-        let mut target = (ObjectFeatures { embedding: obj.features.embedding.clone(), grasps: Vec::new() }, Vec::new());
-        let mut source = PriorObject { features: ObjectFeatures { embedding: obj.features.embedding.clone(), grasps: Vec::new() }, pf: Vec::new() };
+        let mut target = (
+            ObjectFeatures { embedding: obj.features.embedding.clone(), grasps: Vec::new() },
+            Vec::new(),
+        );
+        let mut source = PriorObject {
+            features: ObjectFeatures {
+                embedding: obj.features.embedding.clone(),
+                grasps: Vec::new(),
+            },
+            pf: Vec::new(),
+        };
         for (i, g) in obj.features.grasps.iter().enumerate() {
             let (z, n) = counts[i];
             if !obj.valid[i] || n == 0 {
@@ -234,14 +264,22 @@ pub fn fit_within(store: &Store, split: &Split) -> Result<crate::planner::fit::F
             }
         }
         if !target.1.is_empty() && !source.pf.is_empty() {
-            objects.push(ValidationObject { features: target.0, counts: target.1, priors: vec![source] });
+            objects.push(ValidationObject {
+                features: target.0,
+                counts: target.1,
+                priors: vec![source],
+            });
         }
     }
     Ok(fit_bandwidths(&objects, &FitOptions::default())?)
 }
 
 /// Runs the study. `store` must be writable when the bandwidths are to be fitted.
-pub fn run(store: &Store, opts: &ExperimentOptions, progress: &dyn Progress) -> Result<ExperimentResult, PlanSetupError> {
+pub fn run(
+    store: &Store,
+    opts: &ExperimentOptions,
+    progress: &dyn Progress,
+) -> Result<ExperimentResult, PlanSetupError> {
     let start = std::time::Instant::now();
     let split = dataset_split(store, opts)?;
     let (bandwidths, fitted) = match opts.bandwidths {
@@ -252,7 +290,11 @@ pub fn run(store: &Store, opts: &ExperimentOptions, progress: &dyn Progress) -> 
         }
     };
     bandwidths.validate()?;
-    let within = if opts.policies.contains(&Variant::WithinKernel) { Some(fit_within(store, &split)?) } else { None };
+    let within = if opts.policies.contains(&Variant::WithinKernel) {
+        Some(fit_within(store, &split)?)
+    } else {
+        None
+    };
     let r = store.read()?;
     let sim = Similarity::load(&r, &store.path().display().to_string()).map_err(query_error)?;
     let prior: std::collections::HashSet<&str> = split.prior.iter().map(String::as_str).collect();
@@ -280,16 +322,24 @@ pub fn run(store: &Store, opts: &ExperimentOptions, progress: &dyn Progress) -> 
             progress.advance(1);
             continue;
         };
-        let view = guard.record()?.view().map_err(|e| crate::store::StoreError::corrupt("sdf", key, e))?;
-        let priors = plan::priors(&r, &sim, &obj.features.embedding, opts.neighbors, Some(key), &|k| prior.contains(k))?;
-        let neighbors: Vec<(String, f32, Option<String>)> =
-            priors.iter().map(|(k, d, _)| (k.clone(), *d, r.object(k).ok().flatten().and_then(|o| o.category))).collect();
+        let view =
+            guard.record()?.view().map_err(|e| crate::store::StoreError::corrupt("sdf", key, e))?;
+        let priors =
+            plan::priors(&r, &sim, &obj.features.embedding, opts.neighbors, Some(key), &|k| {
+                prior.contains(k)
+            })?;
+        let neighbors: Vec<(String, f32, Option<String>)> = priors
+            .iter()
+            .map(|(k, d, _)| (k.clone(), *d, r.object(k).ok().flatten().and_then(|o| o.category)))
+            .collect();
         let prior_objects: Vec<_> = priors.into_iter().map(|p| p.2).collect();
-        let correlated = Arc::new(ArmModel::from_features(&obj.features, &prior_objects, &bandwidths)?);
+        let correlated =
+            Arc::new(ArmModel::from_features(&obj.features, &prior_objects, &bandwidths)?);
         let independent = Arc::new(ArmModel::independent(obj.grasps.len())?);
         let priors_only = if opts.policies.contains(&Variant::PriorsOnly) {
             let k = obj.grasps.len();
-            let (a, b): (Vec<f64>, Vec<f64>) = (0..k).map(|l| correlated.prior(l).unwrap_or((1.0, 1.0))).unzip();
+            let (a, b): (Vec<f64>, Vec<f64>) =
+                (0..k).map(|l| correlated.prior(l).unwrap_or((1.0, 1.0))).unzip();
             Arc::new(ArmModel::new(crate::planner::kernel::KernelMatrix::identity(k), a, b)?)
         } else {
             independent.clone()
@@ -297,16 +347,19 @@ pub fn run(store: &Store, opts: &ExperimentOptions, progress: &dyn Progress) -> 
         let within_model = match &within {
             Some(w) => {
                 let k = obj.grasps.len();
-                let (a, b): (Vec<f64>, Vec<f64>) = (0..k).map(|l| correlated.prior(l).unwrap_or((1.0, 1.0))).unzip();
+                let (a, b): (Vec<f64>, Vec<f64>) =
+                    (0..k).map(|l| correlated.prior(l).unwrap_or((1.0, 1.0))).unzip();
                 let kk = crate::planner::kernel::candidate_kernel(&obj.features, &w.bandwidths)?;
                 Arc::new(ArmModel::new(kk, a, b)?)
             }
             None => independent.clone(),
         };
         let torque = obj.quality.as_ref().map_or(1.0, |q| q.torque_scale);
-        let params = plan::robust_params(obj.quality.as_ref(), torque, crate::grasp::Gripper::default());
+        let params =
+            plan::robust_params(obj.quality.as_ref(), torque, crate::grasp::Gripper::default());
         // Every (trial, policy) run in parallel; each returns its normalised curve.
-        let tasks: Vec<(usize, usize)> = (0..opts.trials).flat_map(|t| (0..np).map(move |p| (t, p))).collect();
+        let tasks: Vec<(usize, usize)> =
+            (0..opts.trials).flat_map(|t| (0..np).map(move |p| (t, p))).collect();
         let curves: Vec<Vec<f64>> = tasks
             .par_iter()
             .map(|&(trial, pi)| {
@@ -317,7 +370,11 @@ pub fn run(store: &Store, opts: &ExperimentOptions, progress: &dyn Progress) -> 
                     Variant::PriorsOnly => (Policy::Dexnet, priors_only.clone()),
                     Variant::WithinKernel => (Policy::Dexnet, within_model.clone()),
                 };
-                let (choices, samples) = run_rngs(opts.seed, &obj.content_hash, &format!("experiment/{}/{trial}", variant.name()));
+                let (choices, samples) = run_rngs(
+                    opts.seed,
+                    &obj.content_hash,
+                    &format!("experiment/{}/{trial}", variant.name()),
+                );
                 let mut reward = plan::ClosureReward::new(&view, &obj.grasps, params, samples);
                 let mut curve = Vec::with_capacity(t_max);
                 plan::run_plan(policy, model, choices, &mut reward, t_max, |_, p| {
@@ -395,7 +452,8 @@ mod tests {
         let keys: Vec<String> = (0..50).map(|i| format!("psb/{i}")).collect();
         let s = split(&keys, 5, 10);
         assert_eq!((s.test.len(), s.validation.len(), s.prior.len()), (5, 10, 35));
-        let mut all: Vec<String> = s.test.iter().chain(&s.validation).chain(&s.prior).cloned().collect();
+        let mut all: Vec<String> =
+            s.test.iter().chain(&s.validation).chain(&s.prior).cloned().collect();
         all.sort();
         let mut want = keys.clone();
         want.sort();

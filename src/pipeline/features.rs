@@ -53,8 +53,10 @@ pub fn feature_set<V: ?Sized + crate::sdf::GridValues + Sync>(
     let per: Vec<Option<Vec<f32>>> = grasps
         .par_iter()
         .map(|g| {
-            let a = features::contact_features(view, &Point3::from(g.contacts[0]), &com, params).ok()?;
-            let b = features::contact_features(view, &Point3::from(g.contacts[1]), &com, params).ok()?;
+            let a = features::contact_features(view, &Point3::from(g.contacts[0]), &com, params)
+                .ok()?;
+            let b = features::contact_features(view, &Point3::from(g.contacts[1]), &com, params)
+                .ok()?;
             let v = features::feature_vector(&[a, b]);
             v.iter().all(|x| x.is_finite()).then_some(v)
         })
@@ -83,7 +85,12 @@ pub fn feature_set<V: ?Sized + crate::sdf::GridValues + Sync>(
     }
 }
 
-pub(super) fn build(store: &Store, opts: &BuildOptions, progress: &dyn Progress, report: &mut BuildReport) -> Result<(), StoreError> {
+pub(super) fn build(
+    store: &Store,
+    opts: &BuildOptions,
+    progress: &dyn Progress,
+    report: &mut BuildReport,
+) -> Result<(), StoreError> {
     let want = params_record(&opts.features);
     if let Err(e) = opts.features.validate() {
         report.errors.push((Stage::Features, e.to_string()));
@@ -99,7 +106,11 @@ pub(super) fn build(store: &Store, opts: &BuildOptions, progress: &dyn Progress,
                 continue; // the grasps stage reports why
             }
             let current = match r.features(&o.key) {
-                Ok(Some(f)) => f.content_hash == o.content_hash && f.params == want && f.grasps_hash == grasps_hash(&set.grasps),
+                Ok(Some(f)) => {
+                    f.content_hash == o.content_hash
+                        && f.params == want
+                        && f.grasps_hash == grasps_hash(&set.grasps)
+                }
                 _ => false,
             };
             if !current {
@@ -133,7 +144,9 @@ pub(super) fn build(store: &Store, opts: &BuildOptions, progress: &dyn Progress,
                     done += 1;
                 }
             }
-            Err(error) => report.failed.push(StageFailure { key: key.clone(), stage: Stage::Features, error }),
+            Err(error) => {
+                report.failed.push(StageFailure { key: key.clone(), stage: Stage::Features, error })
+            }
         }
         progress.advance(1);
     }

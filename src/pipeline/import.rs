@@ -41,7 +41,12 @@ enum Outcome {
 
 /// Imports `paths` into `store`. Bad files are reported in the result and skipped; only a
 /// failure of the database itself is an `Err`.
-pub fn run(store: &Store, paths: &[PathBuf], opts: &ImportOptions, progress: &dyn Progress) -> Result<ImportReport, StoreError> {
+pub fn run(
+    store: &Store,
+    paths: &[PathBuf],
+    opts: &ImportOptions,
+    progress: &dyn Progress,
+) -> Result<ImportReport, StoreError> {
     let found = discover::discover(paths, opts.layout, &opts.discover);
     let mut report = ImportReport { failed: found.rejected, ..Default::default() };
     let existing: HashMap<String, [u8; 32]> = {
@@ -53,7 +58,8 @@ pub fn run(store: &Store, paths: &[PathBuf], opts: &ImportOptions, progress: &dy
     // still happens in discovery order.
     let batch = 4 * rayon::current_num_threads().max(1);
     for chunk in found.candidates.chunks(batch) {
-        let outcomes: Vec<Outcome> = chunk.par_iter().map(|c| prepare(c, existing.get(&c.key), opts.replace)).collect();
+        let outcomes: Vec<Outcome> =
+            chunk.par_iter().map(|c| prepare(c, existing.get(&c.key), opts.replace)).collect();
         for o in outcomes {
             match o {
                 Outcome::Unchanged(k) => report.unchanged.push(k),
@@ -68,7 +74,11 @@ pub fn run(store: &Store, paths: &[PathBuf], opts: &ImportOptions, progress: &dy
                         let model = super::embed::ModelSource::of_database(&store.read()?)?;
                         super::index::refresh(&mut tx, &model, false).map_err(|e| match e {
                             super::index::IndexStageError::Store(e) => e,
-                            other => StoreError::corrupt("similarity", crate::store::tables::SIMILARITY_KEY, other),
+                            other => StoreError::corrupt(
+                                "similarity",
+                                crate::store::tables::SIMILARITY_KEY,
+                                other,
+                            ),
                         })?;
                     }
                     tx.commit()?;
@@ -89,13 +99,17 @@ fn prepare(c: &Candidate, existing: Option<&[u8; 32]>, replace: bool) -> Outcome
     };
     match std::fs::metadata(&c.path) {
         Ok(m) if m.is_dir() => return fail("is a directory, not a mesh file".into()),
-        Ok(m) if m.len() > MAX_FILE_BYTES => return fail(format!("the file is larger than {} GiB", MAX_FILE_BYTES >> 30)),
+        Ok(m) if m.len() > MAX_FILE_BYTES => {
+            return fail(format!("the file is larger than {} GiB", MAX_FILE_BYTES >> 30));
+        }
         Ok(_) => {}
         Err(e) => return fail(format!("cannot read it: {e}")),
     }
     let bytes = match std::fs::read(&c.path) {
         Ok(b) => b,
-        Err(e) if e.kind() == std::io::ErrorKind::PermissionDenied => return fail("cannot read it: permission denied".into()),
+        Err(e) if e.kind() == std::io::ErrorKind::PermissionDenied => {
+            return fail("cannot read it: permission denied".into());
+        }
         Err(e) => return fail(format!("cannot read it: {e}")),
     };
     let hash: [u8; 32] = blake3::hash(&bytes).into();

@@ -18,9 +18,9 @@
 
 use std::collections::{BTreeMap, HashSet};
 
+use crate::embed::EMBED_DIM;
 use crate::embed::hnsw::{Index, IndexParams};
 use crate::embed::pca::Pca;
-use crate::embed::EMBED_DIM;
 use crate::records::v1::{EmbeddingRecord, SimilarityIndexRecord};
 use crate::store::{ReadTx, Store, StoreError, WriteTx};
 
@@ -47,7 +47,9 @@ pub struct RefreshReport {
 pub enum IndexStageError {
     #[error(transparent)]
     Store(#[from] StoreError),
-    #[error("the stored similarity index is damaged ({0}); run `dexnet build --refit-pca` to rebuild it")]
+    #[error(
+        "the stored similarity index is damaged ({0}); run `dexnet build --refit-pca` to rebuild it"
+    )]
     Damaged(String),
     #[error("cannot fit the PCA: {0}")]
     Pca(String),
@@ -60,7 +62,11 @@ fn is_finite(v: &[f32]) -> bool {
 }
 
 /// Brings the index up to date in `tx` (see the module docs). `model_id` is the database's model.
-pub fn refresh(tx: &mut WriteTx<'_>, model: &ModelSource, force_refit: bool) -> Result<RefreshReport, IndexStageError> {
+pub fn refresh(
+    tx: &mut WriteTx<'_>,
+    model: &ModelSource,
+    force_refit: bool,
+) -> Result<RefreshReport, IndexStageError> {
     // Eligible embeddings, in key order.
     let mut eligible: BTreeMap<String, EmbeddingRecord> = BTreeMap::new();
     for (key, rec) in tx.embeddings()? {
@@ -84,28 +90,37 @@ pub fn refresh(tx: &mut WriteTx<'_>, model: &ModelSource, force_refit: bool) -> 
     let n = eligible.len();
 
     let old_pca = match &old {
-        Some(s) => Some(Pca::from_bytes(&s.pca).map_err(|e| IndexStageError::Damaged(e.to_string()))?),
+        Some(s) => {
+            Some(Pca::from_bytes(&s.pca).map_err(|e| IndexStageError::Damaged(e.to_string()))?)
+        }
         None => None,
     };
     let refit = force_refit
         || match (&old, &old_pca) {
-            (Some(s), Some(p)) => s.model_id != model.id || p.dim_in != dim_in || n >= 2 * s.fitted_on.max(1) as usize,
+            (Some(s), Some(p)) => {
+                s.model_id != model.id || p.dim_in != dim_in || n >= 2 * s.fitted_on.max(1) as usize
+            }
             _ => true,
         };
     let (pca, fitted_on) = if refit {
         let rows: Vec<f32> = eligible.values().flat_map(|e| e.pooled.iter().copied()).collect();
-        let pca = Pca::fit(&rows, dim_in, EMBED_DIM).map_err(|e| IndexStageError::Pca(e.to_string()))?;
+        let pca =
+            Pca::fit(&rows, dim_in, EMBED_DIM).map_err(|e| IndexStageError::Pca(e.to_string()))?;
         report.fitted = true;
         (pca, n as u32)
     } else {
-        (old_pca.expect("refit is false only with a stored PCA"), old.as_ref().map_or(0, |s| s.fitted_on))
+        (
+            old_pca.expect("refit is false only with a stored PCA"),
+            old.as_ref().map_or(0, |s| s.fitted_on),
+        )
     };
     let pca_id = pca.id();
 
     // Project what is not projected with this PCA.
     for (key, e) in eligible.iter_mut() {
         if e.pca_id.as_deref() != Some(pca_id.as_str()) || e.embedding.len() != EMBED_DIM {
-            e.embedding = pca.project(&e.pooled).map_err(|err| IndexStageError::Pca(err.to_string()))?;
+            e.embedding =
+                pca.project(&e.pooled).map_err(|err| IndexStageError::Pca(err.to_string()))?;
             e.pca_id = Some(pca_id.clone());
             tx.put_embedding(key, e)?;
             report.projected += 1;
@@ -119,9 +134,12 @@ pub fn refresh(tx: &mut WriteTx<'_>, model: &ModelSource, force_refit: bool) -> 
             let unchanged = s.keys.iter().all(|k| eligible.contains_key(k))
                 && s.keys.len() == s.keys.iter().collect::<HashSet<_>>().len();
             if unchanged {
-                let idx = Index::from_bytes(&s.hnsw).map_err(|e| IndexStageError::Damaged(e.to_string()))?;
+                let idx = Index::from_bytes(&s.hnsw)
+                    .map_err(|e| IndexStageError::Damaged(e.to_string()))?;
                 let same = idx.len() == s.keys.len()
-                    && s.keys.iter().enumerate().all(|(i, k)| idx.vector(i as u64) == Some(eligible[k].embedding.as_slice()));
+                    && s.keys.iter().enumerate().all(|(i, k)| {
+                        idx.vector(i as u64) == Some(eligible[k].embedding.as_slice())
+                    });
                 same.then_some((idx, s.keys.clone()))
             } else {
                 None
@@ -131,7 +149,11 @@ pub fn refresh(tx: &mut WriteTx<'_>, model: &ModelSource, force_refit: bool) -> 
     };
     let (mut index, mut keys, rebuilt) = match reusable {
         Some((idx, keys)) => (idx, keys, false),
-        None => (Index::try_new(EMBED_DIM, params).map_err(|e| IndexStageError::Hnsw(e.to_string()))?, Vec::new(), true),
+        None => (
+            Index::try_new(EMBED_DIM, params).map_err(|e| IndexStageError::Hnsw(e.to_string()))?,
+            Vec::new(),
+            true,
+        ),
     };
     let have: HashSet<&String> = keys.iter().collect();
     let new: Vec<String> = eligible.keys().filter(|k| !have.contains(k)).cloned().collect();
@@ -140,8 +162,11 @@ pub fn refresh(tx: &mut WriteTx<'_>, model: &ModelSource, force_refit: bool) -> 
         report.indexed = keys.len();
         return Ok(report);
     }
-    let items: Vec<(u64, Vec<f32>)> =
-        new.iter().enumerate().map(|(i, k)| ((keys.len() + i) as u64, eligible[k].embedding.clone())).collect();
+    let items: Vec<(u64, Vec<f32>)> = new
+        .iter()
+        .enumerate()
+        .map(|(i, k)| ((keys.len() + i) as u64, eligible[k].embedding.clone()))
+        .collect();
     index.insert_batch(&items).map_err(|e| IndexStageError::Hnsw(e.to_string()))?;
     keys.extend(new);
     report.rebuilt = rebuilt;
@@ -191,13 +216,17 @@ pub struct Neighbor {
 pub enum QueryError {
     #[error(transparent)]
     Store(#[from] StoreError),
-    #[error("database {0} has no similarity index yet: run `dexnet build` (it needs ONNX Runtime for the embedding stage)")]
+    #[error(
+        "database {0} has no similarity index yet: run `dexnet build` (it needs ONNX Runtime for the embedding stage)"
+    )]
     NoIndex(String),
     #[error("no object {key} in {db}")]
     NoObject { key: String, db: String },
     #[error("object {key} has no embedding in the index yet: run `dexnet build`")]
     NotIndexed { key: String },
-    #[error("the similarity index of {db} is damaged ({reason}); run `dexnet build --refit-pca` to rebuild it")]
+    #[error(
+        "the similarity index of {db} is damaged ({reason}); run `dexnet build --refit-pca` to rebuild it"
+    )]
     Damaged { db: String, reason: String },
 }
 
@@ -212,8 +241,13 @@ impl Similarity {
         let damaged = |reason: String| QueryError::Damaged { db: db.into(), reason };
         let pca = Pca::from_bytes(&record.pca).map_err(|e| damaged(e.to_string()))?;
         let index = Index::from_bytes(&record.hnsw).map_err(|e| damaged(e.to_string()))?;
-        if index.len() != record.keys.len() || index.dim() != EMBED_DIM || pca.dim_out != EMBED_DIM {
-            return Err(damaged(format!("{} graph items for {} keys", index.len(), record.keys.len())));
+        if index.len() != record.keys.len() || index.dim() != EMBED_DIM || pca.dim_out != EMBED_DIM
+        {
+            return Err(damaged(format!(
+                "{} graph items for {} keys",
+                index.len(),
+                record.keys.len()
+            )));
         }
         if (0..index.len() as u64).any(|i| !index.contains(i)) {
             return Err(damaged("item ids are not 0..n".into()));
@@ -229,7 +263,13 @@ impl Similarity {
 
     /// The `k` nearest stored objects to `q`, nearest first, leaving out `exclude` and objects
     /// removed or re-imported since the index was written.
-    pub fn nearest(&self, r: &ReadTx, q: &[f32], k: usize, exclude: Option<&str>) -> Result<Vec<Neighbor>, QueryError> {
+    pub fn nearest(
+        &self,
+        r: &ReadTx,
+        q: &[f32],
+        k: usize,
+        exclude: Option<&str>,
+    ) -> Result<Vec<Neighbor>, QueryError> {
         self.nearest_where(r, q, k, exclude, &|_| true)
     }
 
@@ -256,10 +296,15 @@ impl Similarity {
                 }
                 let Some(o) = r.object(key)? else { continue };
                 let current = r.embedding(key)?.is_some_and(|e| {
-                    e.content_hash == o.content_hash && e.pca_id.as_deref() == Some(self.record.pca_id.as_str())
+                    e.content_hash == o.content_hash
+                        && e.pca_id.as_deref() == Some(self.record.pca_id.as_str())
                 });
                 if current {
-                    out.push(Neighbor { key: key.clone(), category: o.category.clone(), distance: *d });
+                    out.push(Neighbor {
+                        key: key.clone(),
+                        category: o.category.clone(),
+                        distance: *d,
+                    });
                     if out.len() == k {
                         return Ok(out);
                     }

@@ -27,7 +27,9 @@ pub struct Shard {
 pub enum ShardError {
     #[error("shard {0:?} is not of the form I/N with 0 <= I < N")]
     Malformed(String),
-    #[error("no shard index in the environment: set SLURM_ARRAY_TASK_ID and SLURM_ARRAY_TASK_COUNT, or JOB_COMPLETION_INDEX with --shards N, or pass --shard I/N")]
+    #[error(
+        "no shard index in the environment: set SLURM_ARRAY_TASK_ID and SLURM_ARRAY_TASK_COUNT, or JOB_COMPLETION_INDEX with --shards N, or pass --shard I/N"
+    )]
     NoEnvironment,
     #[error("JOB_COMPLETION_INDEX is set but the shard count is not: pass --shards N")]
     NoCount,
@@ -38,7 +40,8 @@ impl Shard {
     pub fn parse(s: &str) -> Result<Shard, ShardError> {
         let bad = || ShardError::Malformed(s.to_string());
         let (i, n) = s.split_once('/').ok_or_else(bad)?;
-        let (index, count): (u32, u32) = (i.trim().parse().map_err(|_| bad())?, n.trim().parse().map_err(|_| bad())?);
+        let (index, count): (u32, u32) =
+            (i.trim().parse().map_err(|_| bad())?, n.trim().parse().map_err(|_| bad())?);
         if count == 0 || index >= count {
             return Err(bad());
         }
@@ -48,12 +51,18 @@ impl Shard {
     /// The share a scheduler gave this process: Slurm job arrays (`SLURM_ARRAY_TASK_ID` minus
     /// `SLURM_ARRAY_TASK_MIN`, of `SLURM_ARRAY_TASK_COUNT`) or Kubernetes Indexed Jobs
     /// (`JOB_COMPLETION_INDEX`, of `count`).
-    pub fn from_env(get: impl Fn(&str) -> Option<String>, count: Option<u32>) -> Result<Shard, ShardError> {
+    pub fn from_env(
+        get: impl Fn(&str) -> Option<String>,
+        count: Option<u32>,
+    ) -> Result<Shard, ShardError> {
         let num = |k: &str| get(k).and_then(|v| v.trim().parse::<u32>().ok());
         if let Some(id) = num("SLURM_ARRAY_TASK_ID") {
             let min = num("SLURM_ARRAY_TASK_MIN").unwrap_or(0);
-            let n = count.or_else(|| num("SLURM_ARRAY_TASK_COUNT")).ok_or(ShardError::NoEnvironment)?;
-            let i = id.checked_sub(min).ok_or_else(|| ShardError::Malformed(format!("{id} (below SLURM_ARRAY_TASK_MIN {min})")))?;
+            let n =
+                count.or_else(|| num("SLURM_ARRAY_TASK_COUNT")).ok_or(ShardError::NoEnvironment)?;
+            let i = id.checked_sub(min).ok_or_else(|| {
+                ShardError::Malformed(format!("{id} (below SLURM_ARRAY_TASK_MIN {min})"))
+            })?;
             return Shard::parse(&format!("{i}/{n}"));
         }
         if let Some(i) = num("JOB_COMPLETION_INDEX") {
@@ -134,7 +143,12 @@ pub fn record_build_params(store: &Store, opts: &BuildOptions) -> Result<(), Sto
 /// Copies the objects of `shard` from `source` into the shard file `dest` (one transaction per
 /// object; objects already there unchanged are skipped), so the shard can be built on its own.
 /// Returns how many objects the share has.
-pub fn fill_shard(source: &Store, dest: &Store, shard: Shard, progress: &dyn Progress) -> Result<usize, StoreError> {
+pub fn fill_shard(
+    source: &Store,
+    dest: &Store,
+    shard: Shard,
+    progress: &dyn Progress,
+) -> Result<usize, StoreError> {
     let have = dest.read()?.meta_str(SHARD_KEY)?;
     if have.is_none() {
         let mut tx = dest.write()?;
@@ -142,7 +156,8 @@ pub fn fill_shard(source: &Store, dest: &Store, shard: Shard, progress: &dyn Pro
         tx.commit()?;
     }
     let src = source.read()?;
-    let keys: Vec<String> = src.objects()?.into_iter().map(|o| o.key).filter(|k| shard.contains(k)).collect();
+    let keys: Vec<String> =
+        src.objects()?.into_iter().map(|o| o.key).filter(|k| shard.contains(k)).collect();
     progress.start("sharding", keys.len() as u64);
     for key in &keys {
         let existing = dest.read()?.object(key)?;
@@ -162,11 +177,15 @@ pub fn fill_shard(source: &Store, dest: &Store, shard: Shard, progress: &dyn Pro
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum MergeError {
-    #[error("shard {path} has not been built (no build parameters in it): run `dexnet build --shard I/N` first")]
+    #[error(
+        "shard {path} has not been built (no build parameters in it): run `dexnet build --shard I/N` first"
+    )]
     NotBuilt { path: String },
     #[error("shard {path} was built with other parameters than {other}: {theirs} versus {ours}")]
     Parameters { path: String, other: String, theirs: String, ours: String },
-    #[error("object {key} in shard {path} has other content than the database's (re-imported since?); rebuild the shard")]
+    #[error(
+        "object {key} in shard {path} has other content than the database's (re-imported since?); rebuild the shard"
+    )]
     Conflict { path: String, key: String },
     #[error(transparent)]
     Store(#[from] StoreError),
@@ -185,17 +204,19 @@ pub struct MergeReport {
 pub fn merge(target: &Store, shard: &Store, shard_path: &Path) -> Result<MergeReport, MergeError> {
     let path = shard_path.display().to_string();
     let s = shard.read()?;
-    let theirs = s.meta_str(BUILD_PARAMS_KEY)?.ok_or_else(|| MergeError::NotBuilt { path: path.clone() })?;
+    let theirs =
+        s.meta_str(BUILD_PARAMS_KEY)?.ok_or_else(|| MergeError::NotBuilt { path: path.clone() })?;
     let ours = target.read()?.meta_str(BUILD_PARAMS_KEY)?;
     if let Some(ours) = &ours
-        && *ours != theirs {
-            return Err(MergeError::Parameters {
-                path,
-                other: format!("the database {}", target.path().display()),
-                theirs,
-                ours: ours.clone(),
-            });
-        }
+        && *ours != theirs
+    {
+        return Err(MergeError::Parameters {
+            path,
+            other: format!("the database {}", target.path().display()),
+            theirs,
+            ours: ours.clone(),
+        });
+    }
     let model = |r: &crate::store::ReadTx| -> Result<String, StoreError> {
         Ok(r.meta_str(super::embed::MODEL_KEY)?.unwrap_or_else(super::embed::shipped_model_id))
     };
@@ -245,11 +266,13 @@ pub fn merge(target: &Store, shard: &Store, shard_path: &Path) -> Result<MergeRe
 /// database's index stage does that), so comparing bytes would make every re-merge an update.
 fn same_pooled(a: &Option<Vec<u8>>, b: &Option<Vec<u8>>) -> bool {
     let strip = |bytes: &[u8]| {
-        crate::records::from_bytes::<crate::records::v1::EmbeddingRecord>(bytes).ok().map(|mut e| {
-            e.pca_id = None;
-            e.embedding.clear();
-            e
-        })
+        crate::records::from_bytes::<crate::records::v1::EmbeddingRecord>(bytes).ok().map(
+            |mut e| {
+                e.pca_id = None;
+                e.embedding.clear();
+                e
+            },
+        )
     };
     match (a, b) {
         (None, None) => true,
@@ -267,7 +290,8 @@ mod tests {
         let keys: Vec<String> = (0..1000).map(|i| format!("psb/{i}")).collect();
         let mut counts = [0usize; 4];
         for k in &keys {
-            let owners: Vec<u32> = (0..4).filter(|&i| Shard { index: i, count: 4 }.contains(k)).collect();
+            let owners: Vec<u32> =
+                (0..4).filter(|&i| Shard { index: i, count: 4 }.contains(k)).collect();
             assert_eq!(owners.len(), 1);
             counts[owners[0] as usize] += 1;
         }
@@ -277,14 +301,28 @@ mod tests {
     #[test]
     fn shards_come_from_flags_or_schedulers() {
         assert_eq!(Shard::parse("2/4"), Ok(Shard { index: 2, count: 4 }));
-        assert!(Shard::parse("4/4").is_err() && Shard::parse("x").is_err() && Shard::parse("1/0").is_err());
+        assert!(
+            Shard::parse("4/4").is_err()
+                && Shard::parse("x").is_err()
+                && Shard::parse("1/0").is_err()
+        );
         let env = |vars: &'static [(&'static str, &'static str)]| {
             move |k: &str| vars.iter().find(|(n, _)| *n == k).map(|(_, v)| v.to_string())
         };
-        let slurm = env(&[("SLURM_ARRAY_TASK_ID", "3"), ("SLURM_ARRAY_TASK_MIN", "1"), ("SLURM_ARRAY_TASK_COUNT", "4")]);
+        let slurm = env(&[
+            ("SLURM_ARRAY_TASK_ID", "3"),
+            ("SLURM_ARRAY_TASK_MIN", "1"),
+            ("SLURM_ARRAY_TASK_COUNT", "4"),
+        ]);
         assert_eq!(Shard::from_env(slurm, None), Ok(Shard { index: 2, count: 4 }));
-        assert_eq!(Shard::from_env(env(&[("JOB_COMPLETION_INDEX", "0")]), Some(3)), Ok(Shard { index: 0, count: 3 }));
-        assert_eq!(Shard::from_env(env(&[("JOB_COMPLETION_INDEX", "0")]), None), Err(ShardError::NoCount));
+        assert_eq!(
+            Shard::from_env(env(&[("JOB_COMPLETION_INDEX", "0")]), Some(3)),
+            Ok(Shard { index: 0, count: 3 })
+        );
+        assert_eq!(
+            Shard::from_env(env(&[("JOB_COMPLETION_INDEX", "0")]), None),
+            Err(ShardError::NoCount)
+        );
         assert_eq!(Shard::from_env(env(&[]), None), Err(ShardError::NoEnvironment));
     }
 }

@@ -110,11 +110,7 @@ impl ArmModel {
             return Err(PlanError::NoCandidates);
         }
         if kernel.cols() != arms {
-            return Err(PlanError::BadKernel {
-                row: 0,
-                col: kernel.cols(),
-                value: f64::NAN,
-            });
+            return Err(PlanError::BadKernel { row: 0, col: kernel.cols(), value: f64::NAN });
         }
         for (what, v) in [("alpha0", &alpha0), ("beta0", &beta0)] {
             if v.len() != arms {
@@ -129,39 +125,21 @@ impl ArmModel {
         for l in 0..arms {
             let (a, b) = (alpha0[l], beta0[l]);
             if !(a.is_finite() && b.is_finite() && a >= 1.0 && b >= 1.0) {
-                return Err(PlanError::BadPrior {
-                    arm: l,
-                    alpha: a,
-                    beta: b,
-                });
+                return Err(PlanError::BadPrior { arm: l, alpha: a, beta: b });
             }
         }
         let values = kernel.into_values();
         let mut nonzero = 0usize;
         for (i, &k) in values.iter().enumerate() {
             let (row, col) = (i / arms, i % arms);
-            let ok = if row == col {
-                k == 1.0
-            } else {
-                (0.0..=1.0).contains(&k)
-            };
+            let ok = if row == col { k == 1.0 } else { (0.0..=1.0).contains(&k) };
             if !ok {
-                return Err(PlanError::BadKernel {
-                    row,
-                    col,
-                    value: k as f64,
-                });
+                return Err(PlanError::BadKernel { row, col, value: k as f64 });
             }
             nonzero += (row != col && k != 0.0) as usize;
         }
         let dense = nonzero * 4 > arms * (arms - 1);
-        Ok(ArmModel {
-            arms,
-            kernel: Some(values),
-            alpha0,
-            beta0,
-            dense,
-        })
+        Ok(ArmModel { arms, kernel: Some(values), alpha0, beta0, dense })
     }
 
     /// `K`.
@@ -171,9 +149,7 @@ impl ArmModel {
 
     /// `k(j, .)`, or `None` for independent arms.
     pub fn kernel_row(&self, j: usize) -> Option<&[f32]> {
-        self.kernel
-            .as_ref()
-            .and_then(|k| k.get(j * self.arms..(j + 1) * self.arms))
+        self.kernel.as_ref().and_then(|k| k.get(j * self.arms..(j + 1) * self.arms))
     }
 
     /// `(alpha_{l,0}, beta_{l,0})`.
@@ -243,11 +219,7 @@ impl<R: Rng> Planner<R> {
 
     /// A planner over `arms` independent arms with `Beta(1, 1)` priors.
     pub fn independent(policy: Policy, arms: usize, rng: R) -> Result<Self, PlanError> {
-        Ok(Self::new(
-            policy,
-            Arc::new(ArmModel::independent(arms)?),
-            rng,
-        ))
+        Ok(Self::new(policy, Arc::new(ArmModel::independent(arms)?), rng))
     }
 
     /// One iteration: choose an arm ([`Self::select`]), draw its sample from `src`, update.
@@ -272,10 +244,7 @@ impl<R: Rng> Planner<R> {
     /// Records sample `success` of `arm` (for callers that draw samples themselves).
     pub fn observe(&mut self, arm: usize, success: bool) -> Result<(), PlanError> {
         if arm >= self.alpha.len() {
-            return Err(PlanError::ArmOutOfRange {
-                arm,
-                arms: self.alpha.len(),
-            });
+            return Err(PlanError::ArmOutOfRange { arm, arms: self.alpha.len() });
         }
         self.update(arm, success);
         Ok(())
@@ -286,11 +255,7 @@ impl<R: Rng> Planner<R> {
         self.pulls[arm] += 1;
         self.successes[arm] += s as u32;
         self.best = None;
-        let row = if self.correlated {
-            self.model.kernel_row(arm)
-        } else {
-            None
-        };
+        let row = if self.correlated { self.model.kernel_row(arm) } else { None };
         match row {
             Some(row) => {
                 let target = if s { &mut self.alpha } else { &mut self.beta };
@@ -329,22 +294,14 @@ impl<R: Rng> Planner<R> {
         if let Some(b) = self.best {
             return b;
         }
-        let b = if self.bounded {
-            self.best_bounded()
-        } else {
-            self.best_cached()
-        };
+        let b = if self.bounded { self.best_bounded() } else { self.best_cached() };
         self.best = Some(b);
         b
     }
 
     fn ranked_arm(&self, arm: usize, lcb: f64) -> Ranked {
         let (a, b) = (self.alpha[arm], self.beta[arm]);
-        Ranked {
-            arm,
-            lcb,
-            mean: a / (a + b),
-        }
+        Ranked { arm, lcb, mean: a / (a + b) }
     }
 
     fn best_cached(&mut self) -> Ranked {
@@ -373,12 +330,8 @@ impl<R: Rng> Planner<R> {
     fn best_bounded(&mut self) -> Ranked {
         // Cheap upper bounds and normal approximations for every arm (a branch-free pass the
         // compiler vectorises), then the rare arms with a parameter exactly 1 (closed form).
-        for (((u, m), &a), &b) in self
-            .upper
-            .iter_mut()
-            .zip(self.approx.iter_mut())
-            .zip(&self.alpha)
-            .zip(&self.beta)
+        for (((u, m), &a), &b) in
+            self.upper.iter_mut().zip(self.approx.iter_mut()).zip(&self.alpha).zip(&self.beta)
         {
             (*u, *m) = moment_bounds(a, b);
         }
@@ -612,11 +565,7 @@ fn envelope_certifies_below(a: f64, b: f64, x: f64) -> bool {
         let mid = 0.5 * (u + v);
         (v - u) * (-0.5 * mid * mid).exp()
     } else {
-        let s2 = if u <= 0.0 && v >= 0.0 {
-            0.0
-        } else {
-            (u * u).min(v * v)
-        };
+        let s2 = if u <= 0.0 && v >= 0.0 { 0.0 } else { (u * u).min(v * v) };
         (v - u) * (-0.5 * s2).exp()
     };
     f_max / rk * gauss * (1.0 + 1e-9) < 0.25
@@ -890,11 +839,7 @@ fn quantile_guess(p: f64, a: f64, b: f64) -> f64 {
         let t = (a * lna).exp() / a;
         let u = (b * lnb).exp() / b;
         let w = t + u;
-        if p < t / w {
-            (a * w * p).powf(1.0 / a)
-        } else {
-            1.0 - (b * w * (1.0 - p)).powf(1.0 / b)
-        }
+        if p < t / w { (a * w * p).powf(1.0 / a) } else { 1.0 - (b * w * (1.0 - p)).powf(1.0 / b) }
     }
 }
 
@@ -1022,17 +967,11 @@ mod tests {
         }
         for (x, a, b, want) in CDF {
             let got = beta_cdf(x, a, b);
-            assert!(
-                close(got, want, 1e-12, 1e-14),
-                "I_{x}({a}, {b}) = {got} vs {want}"
-            );
+            assert!(close(got, want, 1e-12, 1e-14), "I_{x}({a}, {b}) = {got} vs {want}");
         }
         for (p, a, b, want) in PPF {
             let got = beta_quantile(p, a, b);
-            assert!(
-                close(got, want, 1e-12, 1e-300),
-                "F^-1({p}; {a}, {b}) = {got} vs {want}"
-            );
+            assert!(close(got, want, 1e-12, 1e-300), "F^-1({p}; {a}, {b}) = {got} vs {want}");
         }
     }
 
@@ -1044,10 +983,7 @@ mod tests {
             let b = (rng.random::<f64>() * 8.0).exp() * 0.5;
             let x = rng.random::<f64>() * (a + 1.0) / (a + b + 2.0);
             let (r, l) = (beta_cf(a, b, x), beta_cf_lentz(a, b, x));
-            assert!(
-                (r - l).abs() <= 1e-13 * l.abs(),
-                "cf({a}, {b}, {x}): {r} vs {l}"
-            );
+            assert!((r - l).abs() <= 1e-13 * l.abs(), "cf({a}, {b}, {x}): {r} vs {l}");
         }
     }
 
@@ -1083,23 +1019,14 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(8);
         for i in 0..20000 {
             let (a, b) = if i % 4 == 0 {
-                (
-                    1.0 + rng.random::<f64>() * 3.0,
-                    1.0 + rng.random::<f64>() * 3.0,
-                )
+                (1.0 + rng.random::<f64>() * 3.0, 1.0 + rng.random::<f64>() * 3.0)
             } else {
-                (
-                    1.0 + (rng.random::<f64>() * 9.0).exp(),
-                    1.0 + (rng.random::<f64>() * 9.0).exp(),
-                )
+                (1.0 + (rng.random::<f64>() * 9.0).exp(), 1.0 + (rng.random::<f64>() * 9.0).exp())
             };
             let q = lcb_exact(a, b);
             let (hi, approx) = moment_bounds(a, b);
             let tight = lcb_upper_tight(a, b, ln_beta(a, b));
-            assert!(
-                q <= tight && tight <= hi + 1e-9,
-                "Beta({a}, {b}): {q} <= {tight} <= {hi}"
-            );
+            assert!(q <= tight && tight <= hi + 1e-9, "Beta({a}, {b}): {q} <= {tight} <= {hi}");
             assert!(approx <= hi);
             // Bobkov's sup f <= 1 / sigma for log-concave densities, at the mode.
             let mode = (a - 1.0) / (a + b - 2.0);
@@ -1115,15 +1042,9 @@ mod tests {
         let mut certified = 0;
         for i in 0..40000 {
             let (a, b) = if i % 4 == 0 {
-                (
-                    1.0 + rng.random::<f64>() * 5.0,
-                    1.0 + rng.random::<f64>() * 5.0,
-                )
+                (1.0 + rng.random::<f64>() * 5.0, 1.0 + rng.random::<f64>() * 5.0)
             } else {
-                (
-                    1.0 + (rng.random::<f64>() * 9.0).exp(),
-                    1.0 + (rng.random::<f64>() * 9.0).exp(),
-                )
+                (1.0 + (rng.random::<f64>() * 9.0).exp(), 1.0 + (rng.random::<f64>() * 9.0).exp())
             };
             let q = lcb_exact(a, b);
             let sd = (a * b / ((a + b).powi(2) * (a + b + 1.0))).sqrt();
@@ -1133,10 +1054,7 @@ mod tests {
                 certified += 1;
                 assert!(q < x, "Beta({a}, {b}): certified q < {x} but q = {q}");
             }
-            assert!(
-                !envelope_certifies_below(a, b, q),
-                "Beta({a}, {b}) at q itself"
-            );
+            assert!(!envelope_certifies_below(a, b, q), "Beta({a}, {b}) at q itself");
         }
         assert!(certified > 10000, "only {certified} certified");
     }
@@ -1144,13 +1062,7 @@ mod tests {
     #[test]
     fn beta_sampler_has_the_right_distribution() {
         let mut rng = ChaCha8Rng::seed_from_u64(9);
-        for (a, b) in [
-            (1.0, 1.0),
-            (2.5, 7.5),
-            (40.0, 3.0),
-            (0.4, 0.8),
-            (1500.0, 900.0),
-        ] {
+        for (a, b) in [(1.0, 1.0), (2.5, 7.5), (40.0, 3.0), (0.4, 0.8), (1500.0, 900.0)] {
             let n = 40000;
             let xs: Vec<f64> = (0..n).map(|_| sample_beta(&mut rng, a, b)).collect();
             let mean = xs.iter().sum::<f64>() / n as f64;
@@ -1160,10 +1072,7 @@ mod tests {
                 (mean - m).abs() < 5.0 * (v / n as f64).sqrt(),
                 "Beta({a}, {b}) mean {mean} vs {m}"
             );
-            assert!(
-                (var / v - 1.0).abs() < 0.05,
-                "Beta({a}, {b}) var {var} vs {v}"
-            );
+            assert!((var / v - 1.0).abs() < 0.05, "Beta({a}, {b}) var {var} vs {v}");
             // Kolmogorov-Smirnov distance against the exact CDF (critical value ~1.63 / sqrt(n) at 1%).
             let mut sorted = xs;
             sorted.sort_by(f64::total_cmp);
@@ -1172,9 +1081,7 @@ mod tests {
                 .enumerate()
                 .map(|(i, &x)| {
                     let f = beta_cdf(x, a, b);
-                    (f - i as f64 / n as f64)
-                        .abs()
-                        .max((f - (i + 1) as f64 / n as f64).abs())
+                    (f - i as f64 / n as f64).abs().max((f - (i + 1) as f64 / n as f64).abs())
                 })
                 .fold(0.0, f64::max);
             assert!(ks < 1.63 / (n as f64).sqrt(), "Beta({a}, {b}) KS {ks}");
@@ -1190,10 +1097,7 @@ mod tests {
 
     impl Arms {
         fn new(p: Vec<f64>, seed: u64) -> Self {
-            Arms {
-                p,
-                rng: ChaCha8Rng::seed_from_u64(seed),
-            }
+            Arms { p, rng: ChaCha8Rng::seed_from_u64(seed) }
         }
     }
 
@@ -1209,11 +1113,7 @@ mod tests {
             let (a, b) = p.posterior(l).unwrap();
             let q = beta_quantile(LCB_QUANTILE, a, b);
             if best.is_none_or(|r| q > r.lcb) {
-                best = Some(Ranked {
-                    arm: l,
-                    lcb: q,
-                    mean: a / (a + b),
-                });
+                best = Some(Ranked { arm: l, lcb: q, mean: a / (a + b) });
             }
         }
         best.unwrap()
@@ -1289,16 +1189,11 @@ mod tests {
         // posterior, so the lowest index of the best cluster must win, as in the brute force.
         let k = 24;
         let cluster = |l: usize| l % 3;
-        let kernel: Vec<f32> = (0..k * k)
-            .map(|i| (cluster(i / k) == cluster(i % k)) as u8 as f32)
-            .collect();
+        let kernel: Vec<f32> =
+            (0..k * k).map(|i| (cluster(i / k) == cluster(i % k)) as u8 as f32).collect();
         let model = Arc::new(
-            ArmModel::new(
-                KernelMatrix::new(k, k, kernel).unwrap(),
-                vec![1.0; k],
-                vec![1.0; k],
-            )
-            .unwrap(),
+            ArmModel::new(KernelMatrix::new(k, k, kernel).unwrap(), vec![1.0; k], vec![1.0; k])
+                .unwrap(),
         );
         let p: Vec<f64> = (0..k).map(|l| [0.3, 0.5, 0.7][cluster(l)]).collect();
         let mut pl = planner(Policy::Dexnet, &model, 1);
@@ -1363,10 +1258,7 @@ mod tests {
         for seed in 0..4 {
             let mut d = planner(Policy::Dexnet, &model, seed);
             let mut t = planner(Policy::Thompson, &model, seed);
-            let (mut sd, mut st) = (
-                Arms::new(p.clone(), seed + 9),
-                Arms::new(p.clone(), seed + 9),
-            );
+            let (mut sd, mut st) = (Arms::new(p.clone(), seed + 9), Arms::new(p.clone(), seed + 9));
             for _ in 0..1500 {
                 assert_eq!(d.step(&mut sd), t.step(&mut st));
                 assert_eq!(d.best(), t.best());
@@ -1411,16 +1303,11 @@ mod tests {
         // 30 arms in 3 clusters of identical grasps (kernel 1 within a cluster, 0 across).
         let k = 30;
         let cluster = |l: usize| l % 3;
-        let kernel: Vec<f32> = (0..k * k)
-            .map(|i| (cluster(i / k) == cluster(i % k)) as u8 as f32)
-            .collect();
+        let kernel: Vec<f32> =
+            (0..k * k).map(|i| (cluster(i / k) == cluster(i % k)) as u8 as f32).collect();
         let model = Arc::new(
-            ArmModel::new(
-                KernelMatrix::new(k, k, kernel).unwrap(),
-                vec![1.0; k],
-                vec![1.0; k],
-            )
-            .unwrap(),
+            ArmModel::new(KernelMatrix::new(k, k, kernel).unwrap(), vec![1.0; k], vec![1.0; k])
+                .unwrap(),
         );
         let p: Vec<f64> = (0..k).map(|l| [0.55, 0.75, 0.65][cluster(l)]).collect();
         let optimal = |arm: usize| cluster(arm) == 1;
@@ -1441,10 +1328,7 @@ mod tests {
             );
         }
         let (dex, ts) = (dex as f64 / seeds as f64, ts as f64 / seeds as f64);
-        assert!(
-            dex * 1.5 < ts,
-            "mean iterations to find: dexnet {dex}, thompson {ts}"
-        );
+        assert!(dex * 1.5 < ts, "mean iterations to find: dexnet {dex}, thompson {ts}");
     }
 
     #[test]
@@ -1474,11 +1358,7 @@ mod tests {
             Err(PlanError::LengthMismatch { .. })
         ));
         assert!(matches!(
-            ArmModel::new(
-                KernelMatrix::new(2, 3, vec![1.0; 6]).unwrap(),
-                ones(),
-                ones()
-            ),
+            ArmModel::new(KernelMatrix::new(2, 3, vec![1.0; 6]).unwrap(), ones(), ones()),
             Err(PlanError::BadKernel { .. })
         ));
         assert_eq!(
@@ -1486,10 +1366,7 @@ mod tests {
             Err(PlanError::NoCandidates)
         );
         let mut pl = Planner::independent(Policy::Dexnet, 2, ChaCha8Rng::seed_from_u64(0)).unwrap();
-        assert_eq!(
-            pl.observe(2, true),
-            Err(PlanError::ArmOutOfRange { arm: 2, arms: 2 })
-        );
+        assert_eq!(pl.observe(2, true), Err(PlanError::ArmOutOfRange { arm: 2, arms: 2 }));
         pl.observe(1, true).unwrap();
         assert_eq!(pl.posterior(1), Some((2.0, 1.0)));
         assert_eq!(pl.posterior(2), None);

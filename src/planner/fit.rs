@@ -68,12 +68,7 @@ pub struct FitOptions {
 
 impl Default for FitOptions {
     fn default() -> Self {
-        FitOptions {
-            grid_points: 7,
-            ranges: None,
-            tolerance: 0.01,
-            max_evaluations: 400,
-        }
+        FitOptions { grid_points: 7, ranges: None, tolerance: 0.01, max_evaluations: 400 }
     }
 }
 
@@ -160,11 +155,7 @@ impl FitData {
             for o in &v.priors {
                 let shape_sq = shape_distance_sq(&v.features.embedding, &o.features.embedding);
                 samples[2].push(shape_sq.sqrt());
-                blocks.push(Block {
-                    start,
-                    len: o.pf.len(),
-                    shape_sq,
-                });
+                blocks.push(Block { start, len: o.pf.len(), shape_sq });
                 start += o.pf.len();
             }
             let mut dist = Vec::with_capacity(v.features.grasps.len() * p_total);
@@ -182,12 +173,7 @@ impl FitData {
                 samples[1].push((d.gradients[0].min(d.gradients[1]) as f64).sqrt());
             }
             let pf = v.priors.iter().flat_map(|o| o.pf.iter().copied()).collect();
-            out.push(Object {
-                counts: v.counts.clone(),
-                blocks,
-                pf,
-                dist,
-            });
+            out.push(Object { counts: v.counts.clone(), blocks, pf, dist });
         }
         if grasps == 0 {
             return Err(PlanError::NoValidationData);
@@ -198,18 +184,10 @@ impl FitData {
                 m
             } else {
                 let pos: Vec<f64> = s.iter().copied().filter(|&x| x > 0.0).collect();
-                if pos.is_empty() {
-                    0.0
-                } else {
-                    pos.iter().sum::<f64>() / pos.len() as f64
-                }
+                if pos.is_empty() { 0.0 } else { pos.iter().sum::<f64>() / pos.len() as f64 }
             }
         });
-        Ok(FitData {
-            objects: out,
-            ln_binomials,
-            scales,
-        })
+        Ok(FitData { objects: out, ln_binomials, scales })
     }
 
     /// Median distance of each map `[grasp, gradient, shape]` over the validation-prior pairs.
@@ -245,13 +223,7 @@ impl FitData {
             let factors: Vec<f64> = o
                 .blocks
                 .iter()
-                .map(|b| {
-                    if ws == 0.0 {
-                        1.0
-                    } else {
-                        (-ws * b.shape_sq).exp()
-                    }
-                })
+                .map(|b| if ws == 0.0 { 1.0 } else { (-ws * b.shape_sq).exp() })
                 .collect();
             for &(z, n) in &o.counts {
                 let (mut a, mut b) = (1.0, 1.0);
@@ -284,11 +256,7 @@ impl FitData {
         let ranges = match opts.ranges {
             Some(r) => r,
             None => std::array::from_fn(|i| {
-                let m = if fixed[i] {
-                    default_c[i]
-                } else {
-                    self.scales[i]
-                };
+                let m = if fixed[i] { default_c[i] } else { self.scales[i] };
                 (m / 32.0, 4.0 * m)
             }),
         };
@@ -306,16 +274,11 @@ impl FitData {
                 return vec![default_c[i].ln()];
             }
             let (lo, hi) = (ranges[i].0.ln(), ranges[i].1.ln());
-            (0..g)
-                .map(|t| lo + (hi - lo) * t as f64 / (g - 1) as f64)
-                .collect()
+            (0..g).map(|t| lo + (hi - lo) * t as f64 / (g - 1) as f64).collect()
         };
         let axes = [axis(0), axis(1), axis(2)];
-        let to_bw = |x: [f64; 3]| Bandwidths {
-            grasp: x[0].exp(),
-            gradient: x[1].exp(),
-            shape: x[2].exp(),
-        };
+        let to_bw =
+            |x: [f64; 3]| Bandwidths { grasp: x[0].exp(), gradient: x[1].exp(), shape: x[2].exp() };
 
         // Coarse grid: one pass of exponentials per (C_g, C_d).
         let mut grid = Vec::new();
@@ -337,13 +300,8 @@ impl FitData {
         }
 
         // Coordinate refinement, reusing the sums while only C_s moves.
-        let spacing: [f64; 3] = std::array::from_fn(|i| {
-            if axes[i].len() > 1 {
-                axes[i][1] - axes[i][0]
-            } else {
-                0.0
-            }
-        });
+        let spacing: [f64; 3] =
+            std::array::from_fn(|i| if axes[i].len() > 1 { axes[i][1] - axes[i][0] } else { 0.0 });
         let mut step = spacing;
         let (mut x, mut ll_x) = best;
         let mut cache: Option<([u64; 2], Vec<[f64; 2]>)> = None;
@@ -384,13 +342,7 @@ impl FitData {
                 step = step.map(|s| s * 0.5);
             }
         }
-        Ok(Fit {
-            bandwidths: to_bw(x),
-            log_likelihood: ll_x,
-            grid,
-            evaluations,
-            fixed,
-        })
+        Ok(Fit { bandwidths: to_bw(x), log_likelihood: ll_x, grid, evaluations, fixed })
     }
 }
 
@@ -415,10 +367,7 @@ mod tests {
         // Isotropic noise of total length `scale`.
         let n: Vec<f64> = x.iter().map(|_| normal(rng)).collect();
         let norm = n.iter().map(|v| v * v).sum::<f64>().sqrt();
-        x.iter()
-            .zip(&n)
-            .map(|(a, v)| a + (scale * v / norm) as f32)
-            .collect()
+        x.iter().zip(&n).map(|(a, v)| a + (scale * v / norm) as f32).collect()
     }
 
     /// Validation objects whose labels are drawn from the prior model at `truth`: prior grasps
@@ -452,21 +401,11 @@ mod tests {
                             let (sg, sd) = (spread(&mut rng) * c[0], spread(&mut rng) * c[1]);
                             let params = perturb(&mut rng, &src.params, sg);
                             let gradients = perturb(&mut rng, &src.gradients, sd);
-                            let g = GraspFeatures {
-                                params: params.try_into().unwrap(),
-                                gradients,
-                            };
-                            grasps.push(if rng.random::<bool>() {
-                                g.reversed()
-                            } else {
-                                g
-                            });
+                            let g = GraspFeatures { params: params.try_into().unwrap(), gradients };
+                            grasps.push(if rng.random::<bool>() { g.reversed() } else { g });
                             pf.push((quality[j] + 0.1 * normal(&mut rng)).clamp(0.0, 1.0));
                         }
-                        PriorObject {
-                            features: ObjectFeatures { embedding, grasps },
-                            pf,
-                        }
+                        PriorObject { features: ObjectFeatures { embedding, grasps }, pf }
                     })
                     .collect();
                 let counts = features
@@ -487,11 +426,7 @@ mod tests {
                         (z, 100)
                     })
                     .collect();
-                ValidationObject {
-                    features,
-                    counts,
-                    priors,
-                }
+                ValidationObject { features, counts, priors }
             })
             .collect()
     }
@@ -499,35 +434,20 @@ mod tests {
     #[test]
     fn beta_binomial_is_a_distribution() {
         // sum_z exp(L) over z = 0..=N is 1 for one grasp with a fixed prior.
-        let g = GraspFeatures {
-            params: [0.0; 8],
-            gradients: vec![0.0, 0.0],
-        };
-        let h = GraspFeatures {
-            params: [0.01; 8],
-            gradients: vec![0.5, -0.5],
-        };
+        let g = GraspFeatures { params: [0.0; 8], gradients: vec![0.0, 0.0] };
+        let h = GraspFeatures { params: [0.01; 8], gradients: vec![0.5, -0.5] };
         let prior = PriorObject {
-            features: ObjectFeatures {
-                embedding: vec![0.0],
-                grasps: vec![h.clone(), h],
-            },
+            features: ObjectFeatures { embedding: vec![0.0], grasps: vec![h.clone(), h] },
             pf: vec![0.9, 0.6],
         };
         let total: f64 = (0..=12)
             .map(|z| {
                 let v = ValidationObject {
-                    features: ObjectFeatures {
-                        embedding: vec![0.0],
-                        grasps: vec![g.clone()],
-                    },
+                    features: ObjectFeatures { embedding: vec![0.0], grasps: vec![g.clone()] },
                     counts: vec![(z, 12)],
                     priors: vec![prior.clone()],
                 };
-                FitData::new(&[v])
-                    .unwrap()
-                    .log_likelihood(&Bandwidths::default())
-                    .exp()
+                FitData::new(&[v]).unwrap().log_likelihood(&Bandwidths::default()).exp()
             })
             .sum();
         assert!((total - 1.0).abs() < 1e-12, "{total}");
@@ -535,11 +455,7 @@ mod tests {
 
     #[test]
     fn recovers_a_known_bandwidth() {
-        let truth = Bandwidths {
-            grasp: 0.03,
-            gradient: 1.5,
-            shape: 0.8,
-        };
+        let truth = Bandwidths { grasp: 0.03, gradient: 1.5, shape: 0.8 };
         // 48 objects x 30 grasps x 3 priors x 30 grasps: over seeds 20-27 every fitted bandwidth
         // fell within a factor 1.65 of the truth (16 objects: within 2.5).
         let data = FitData::new(&synthetic(11, &truth, 48)).unwrap();
@@ -567,18 +483,9 @@ mod tests {
         assert_eq!(data.log_likelihood(&b), fit.log_likelihood);
         for f in [1.1, 1.0 / 1.1] {
             for n in [
-                Bandwidths {
-                    grasp: b.grasp * f,
-                    ..b
-                },
-                Bandwidths {
-                    gradient: b.gradient * f,
-                    ..b
-                },
-                Bandwidths {
-                    shape: b.shape * f,
-                    ..b
-                },
+                Bandwidths { grasp: b.grasp * f, ..b },
+                Bandwidths { gradient: b.gradient * f, ..b },
+                Bandwidths { shape: b.shape * f, ..b },
             ] {
                 assert!(data.log_likelihood(&n) < fit.log_likelihood, "{n:?}");
             }
@@ -599,11 +506,7 @@ mod tests {
 
     #[test]
     fn uninformative_map_is_fixed() {
-        let truth = Bandwidths {
-            grasp: 0.03,
-            gradient: 1.5,
-            shape: 0.8,
-        };
+        let truth = Bandwidths { grasp: 0.03, gradient: 1.5, shape: 0.8 };
         let mut objs = synthetic(12, &truth, 3);
         for v in &mut objs {
             v.features.embedding.clear();
@@ -611,45 +514,27 @@ mod tests {
                 o.features.embedding.clear();
             }
         }
-        let fit = fit_bandwidths(
-            &objs,
-            &FitOptions {
-                grid_points: 3,
-                ..Default::default()
-            },
-        )
-        .unwrap();
+        let fit =
+            fit_bandwidths(&objs, &FitOptions { grid_points: 3, ..Default::default() }).unwrap();
         assert_eq!(fit.fixed, [false, false, true]);
         assert_eq!(fit.bandwidths.shape, Bandwidths::default().shape);
     }
 
     #[test]
     fn bad_inputs_are_clean_errors() {
-        assert_eq!(
-            fit_bandwidths(&[], &FitOptions::default()),
-            Err(PlanError::NoValidationData)
-        );
+        assert_eq!(fit_bandwidths(&[], &FitOptions::default()), Err(PlanError::NoValidationData));
         let truth = Bandwidths::default();
         let mut objs = synthetic(13, &truth, 1);
         objs[0].counts[3] = (5, 4);
         assert_eq!(
             fit_bandwidths(&objs, &FitOptions::default()),
-            Err(PlanError::BadCounts {
-                index: 3,
-                z: 5,
-                n: 4
-            })
+            Err(PlanError::BadCounts { index: 3, z: 5, n: 4 })
         );
         objs[0].counts.pop();
-        assert!(matches!(
-            FitData::new(&objs),
-            Err(PlanError::LengthMismatch { .. })
-        ));
+        assert!(matches!(FitData::new(&objs), Err(PlanError::LengthMismatch { .. })));
         let objs = synthetic(13, &truth, 1);
-        let opts = FitOptions {
-            ranges: Some([(0.0, 1.0), (1.0, 2.0), (1.0, 2.0)]),
-            ..Default::default()
-        };
+        let opts =
+            FitOptions { ranges: Some([(0.0, 1.0), (1.0, 2.0), (1.0, 2.0)]), ..Default::default() };
         assert!(matches!(
             fit_bandwidths(&objs, &opts),
             Err(PlanError::BadBandwidth { name: "C_g", .. })

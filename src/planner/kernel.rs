@@ -71,11 +71,7 @@ impl GraspFeatures {
         let norm = |v: [f64; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
         let n = norm(axis);
         let arm = |c: [f64; 3]| {
-            norm([
-                c[0] - center_of_mass[0],
-                c[1] - center_of_mass[1],
-                c[2] - center_of_mass[2],
-            ])
+            norm([c[0] - center_of_mass[0], c[1] - center_of_mass[1], c[2] - center_of_mass[2]])
         };
         let params = [
             center[0] as f32,
@@ -153,22 +149,14 @@ impl Default for Bandwidths {
     /// `C_d = 10` (a typical distance between two 676-value gradient vectors of unrelated
     /// surfaces is 10 to 20), `C_s = 1`.
     fn default() -> Self {
-        Bandwidths {
-            grasp: 0.1,
-            gradient: 10.0,
-            shape: 1.0,
-        }
+        Bandwidths { grasp: 0.1, gradient: 10.0, shape: 1.0 }
     }
 }
 
 impl Bandwidths {
     /// Fails unless every bandwidth is positive (infinity allowed: that map is ignored).
     pub fn validate(&self) -> Result<(), PlanError> {
-        for (name, value) in [
-            ("C_g", self.grasp),
-            ("C_d", self.gradient),
-            ("C_s", self.shape),
-        ] {
+        for (name, value) in [("C_g", self.grasp), ("C_d", self.gradient), ("C_s", self.shape)] {
             if !(value > 0.0) {
                 return Err(PlanError::BadBandwidth { name, value });
             }
@@ -204,10 +192,7 @@ impl GraspDistance {
     pub fn between(a: &GraspFeatures, b: &GraspFeatures) -> Self {
         let (same, rev) = gradient_sq(&a.gradients, &b.gradients);
         GraspDistance {
-            params: [
-                params_sq(&a.params, &b.params, false),
-                params_sq(&a.params, &b.params, true),
-            ],
+            params: [params_sq(&a.params, &b.params, false), params_sq(&a.params, &b.params, true)],
             gradients: [same, rev],
         }
     }
@@ -232,15 +217,9 @@ fn sq(x: f32) -> f32 {
 fn params_sq(a: &[f32; GRASP_PARAMS], b: &[f32; GRASP_PARAMS], rev: bool) -> f32 {
     let c = sq(a[0] - b[0]) + sq(a[1] - b[1]) + sq(a[2] - b[2]);
     let (v, m) = if rev {
-        (
-            sq(a[3] + b[3]) + sq(a[4] + b[4]) + sq(a[5] + b[5]),
-            sq(a[6] - b[7]) + sq(a[7] - b[6]),
-        )
+        (sq(a[3] + b[3]) + sq(a[4] + b[4]) + sq(a[5] + b[5]), sq(a[6] - b[7]) + sq(a[7] - b[6]))
     } else {
-        (
-            sq(a[3] - b[3]) + sq(a[4] - b[4]) + sq(a[5] - b[5]),
-            sq(a[6] - b[6]) + sq(a[7] - b[7]),
-        )
+        (sq(a[3] - b[3]) + sq(a[4] - b[4]) + sq(a[5] - b[5]), sq(a[6] - b[6]) + sq(a[7] - b[7]))
     };
     c + v + m
 }
@@ -286,10 +265,7 @@ fn sq_dist(x: &[f32], y: &[f32]) -> f32 {
 fn gradient_sq(a: &[f32], b: &[f32]) -> (f32, f32) {
     let (a0, a1) = a.split_at(a.len() / 2);
     let (b0, b1) = b.split_at(b.len() / 2);
-    (
-        sq_dist(a0, b0) + sq_dist(a1, b1),
-        sq_dist(a0, b1) + sq_dist(a1, b0),
-    )
+    (sq_dist(a0, b0) + sq_dist(a1, b1), sq_dist(a0, b1) + sq_dist(a1, b0))
 }
 
 /// `|a - b|^2` over the common prefix, in `f64` (embeddings).
@@ -312,11 +288,7 @@ pub fn kernel(
 }
 
 fn shape_term(ws: f64, a: &[f32], b: &[f32]) -> f64 {
-    if ws == 0.0 {
-        0.0
-    } else {
-        ws * shape_distance_sq(a, b)
-    }
+    if ws == 0.0 { 0.0 } else { ws * shape_distance_sq(a, b) }
 }
 
 /// A dense row-major `f32` matrix of kernel values.
@@ -347,11 +319,7 @@ impl KernelMatrix {
         for i in 0..n {
             values[i * n + i] = 1.0;
         }
-        KernelMatrix {
-            rows: n,
-            cols: n,
-            values,
-        }
+        KernelMatrix { rows: n, cols: n, values }
     }
 
     pub fn rows(&self) -> usize {
@@ -371,9 +339,7 @@ impl KernelMatrix {
     }
 
     pub fn row(&self, row: usize) -> Option<&[f32]> {
-        self.values
-            .get(row * self.cols..(row + 1) * self.cols)
-            .filter(|_| row < self.rows)
+        self.values.get(row * self.cols..(row + 1) * self.cols).filter(|_| row < self.rows)
     }
 
     pub fn values(&self) -> &[f32] {
@@ -396,10 +362,7 @@ pub(crate) struct Shape {
 /// sizes the priors must match.
 pub(crate) fn check_candidates(cands: &ObjectFeatures) -> Result<Shape, PlanError> {
     let first = cands.grasps.first().ok_or(PlanError::NoCandidates)?;
-    let shape = Shape {
-        gradients: first.gradients.len(),
-        embedding: cands.embedding.len(),
-    };
+    let shape = Shape { gradients: first.gradients.len(), embedding: cands.embedding.len() };
     if !shape.gradients.is_multiple_of(2) {
         return Err(PlanError::OddGradients(shape.gradients));
     }
@@ -424,10 +387,7 @@ pub(crate) fn check_object(
         });
     }
     if !obj.embedding.iter().all(|x| x.is_finite()) {
-        return Err(PlanError::NonFinite {
-            what: object_what,
-            index: base,
-        });
+        return Err(PlanError::NonFinite { what: object_what, index: base });
     }
     for (i, g) in obj.grasps.iter().enumerate() {
         if g.gradients.len() != shape.gradients {
@@ -439,10 +399,7 @@ pub(crate) fn check_object(
             });
         }
         if !(g.params.iter().all(|x| x.is_finite()) && g.gradients.iter().all(|x| x.is_finite())) {
-            return Err(PlanError::NonFinite {
-                what: grasp_what,
-                index: base + i,
-            });
+            return Err(PlanError::NonFinite { what: grasp_what, index: base + i });
         }
     }
     Ok(())
@@ -464,10 +421,7 @@ pub(crate) fn check_priors(priors: &[PriorObject], shape: Shape) -> Result<usize
         }
         for (i, &p) in prior.pf.iter().enumerate() {
             if !(0.0..=1.0).contains(&p) {
-                return Err(PlanError::BadProbability {
-                    index: total + i,
-                    value: p,
-                });
+                return Err(PlanError::BadProbability { index: total + i, value: p });
             }
         }
         total += n;
@@ -508,10 +462,8 @@ pub fn prior_kernel(
     let shape = check_candidates(cands)?;
     let p_total = check_priors(priors, shape)?;
     let [wg, wd, ws] = bw.weights();
-    let shape_terms: Vec<f64> = priors
-        .iter()
-        .map(|o| shape_term(ws, &cands.embedding, &o.features.embedding))
-        .collect();
+    let shape_terms: Vec<f64> =
+        priors.iter().map(|o| shape_term(ws, &cands.embedding, &o.features.embedding)).collect();
     let k = cands.grasps.len();
     let mut values = Vec::with_capacity(k * p_total);
     for g in &cands.grasps {
@@ -538,10 +490,7 @@ pub fn prior_counts(prior: &KernelMatrix, pf: &[f64]) -> Result<(Vec<f64>, Vec<f
         });
     }
     if let Some(i) = pf.iter().position(|p| !(0.0..=1.0).contains(p)) {
-        return Err(PlanError::BadProbability {
-            index: i,
-            value: pf[i],
-        });
+        return Err(PlanError::BadProbability { index: i, value: pf[i] });
     }
     let mut alpha = Vec::with_capacity(prior.rows());
     let mut beta = Vec::with_capacity(prior.rows());
@@ -585,10 +534,7 @@ mod tests {
         let mut u = || rng.random::<f64>() * 2.0 - 1.0;
         let center = [0.05 * u(), 0.05 * u(), 0.05 * u()];
         let axis = [u(), u(), u() + 0.1];
-        let contacts = [
-            [0.04 * u(), 0.04 * u(), 0.04 * u()],
-            [0.04 * u(), 0.04 * u(), 0.04 * u()],
-        ];
+        let contacts = [[0.04 * u(), 0.04 * u(), 0.04 * u()], [0.04 * u(), 0.04 * u(), 0.04 * u()]];
         let gradients = (0..grad_len).map(|_| u() as f32).collect();
         GraspFeatures::from_geometry(center, axis, contacts, [0.0, 0.0, 0.01], gradients)
     }
@@ -614,10 +560,7 @@ mod tests {
         bw: &Bandwidths,
     ) -> f64 {
         let d2 = |x: &[f32], y: &[f32]| {
-            x.iter()
-                .zip(y)
-                .map(|(p, q)| (*p as f64 - *q as f64).powi(2))
-                .sum::<f64>()
+            x.iter().zip(y).map(|(p, q)| (*p as f64 - *q as f64).powi(2)).sum::<f64>()
         };
         let e = |b: &GraspFeatures| {
             d2(&a.params, &b.params) / (2.0 * bw.grasp * bw.grasp)
@@ -652,11 +595,7 @@ mod tests {
     #[test]
     fn axis_reversal_symmetry_is_exact() {
         let mut rng = ChaCha8Rng::seed_from_u64(1);
-        let bw = Bandwidths {
-            grasp: 0.08,
-            gradient: 3.0,
-            shape: 0.7,
-        };
+        let bw = Bandwidths { grasp: 0.08, gradient: 3.0, shape: 0.7 };
         for _ in 0..200 {
             let a = random_grasp(&mut rng, 676);
             let b = random_grasp(&mut rng, 676);
@@ -691,18 +630,12 @@ mod tests {
     #[test]
     fn matrices_match_the_scalar_kernel() {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let bw = Bandwidths {
-            grasp: 0.1,
-            gradient: 4.0,
-            shape: 0.5,
-        };
+        let bw = Bandwidths { grasp: 0.1, gradient: 4.0, shape: 0.5 };
         let cands = random_object(&mut rng, 12, 50, 7);
         let priors: Vec<PriorObject> = (0..3)
             .map(|i| {
                 let features = random_object(&mut rng, 5 + i, 50, 7);
-                let pf = (0..features.grasps.len())
-                    .map(|_| rng.random::<f64>())
-                    .collect();
+                let pf = (0..features.grasps.len()).map(|_| rng.random::<f64>()).collect();
                 PriorObject { features, pf }
             })
             .collect();
@@ -727,13 +660,8 @@ mod tests {
         for o in &priors {
             for h in &o.features.grasps {
                 for i in 0..12 {
-                    let want = kernel(
-                        &cands.grasps[i],
-                        &cands.embedding,
-                        h,
-                        &o.features.embedding,
-                        &bw,
-                    );
+                    let want =
+                        kernel(&cands.grasps[i], &cands.embedding, h, &o.features.embedding, &bw);
                     let got = kp.get(i, col).unwrap() as f64;
                     assert!((got - want).abs() <= 1e-7 * want + 1e-30, "{got} vs {want}");
                 }
@@ -744,9 +672,7 @@ mod tests {
         let pf: Vec<f64> = priors.iter().flat_map(|o| o.pf.clone()).collect();
         let (a, b) = prior_counts(&kp, &pf).unwrap();
         for l in 0..12 {
-            let sa: f64 = (0..pf.len())
-                .map(|p| kp.get(l, p).unwrap() as f64 * pf[p])
-                .sum();
+            let sa: f64 = (0..pf.len()).map(|p| kp.get(l, p).unwrap() as f64 * pf[p]).sum();
             let sk: f64 = (0..pf.len()).map(|p| kp.get(l, p).unwrap() as f64).sum();
             assert!((a[l] - 1.0 - sa).abs() < 1e-12);
             assert!((a[l] + b[l] - 2.0 - sk).abs() < 1e-12);
@@ -762,11 +688,7 @@ mod tests {
         let a = random_grasp(&mut rng, 8);
         let mut b = random_grasp(&mut rng, 8);
         b.params = a.params;
-        let bw = Bandwidths {
-            grasp: 0.1,
-            gradient: f64::INFINITY,
-            shape: f64::INFINITY,
-        };
+        let bw = Bandwidths { grasp: 0.1, gradient: f64::INFINITY, shape: f64::INFINITY };
         assert_eq!(kernel(&a, &[0.0], &b, &[1e30], &bw), 1.0);
         let mut far = b.clone();
         far.gradients = vec![f32::MAX; 8];
@@ -777,10 +699,7 @@ mod tests {
     fn bad_inputs_are_clean_errors() {
         let mut rng = ChaCha8Rng::seed_from_u64(5);
         let bw = Bandwidths::default();
-        assert_eq!(
-            candidate_kernel(&ObjectFeatures::default(), &bw),
-            Err(PlanError::NoCandidates)
-        );
+        assert_eq!(candidate_kernel(&ObjectFeatures::default(), &bw), Err(PlanError::NoCandidates));
         assert_eq!(
             ArmModel::from_features(&ObjectFeatures::default(), &[], &bw),
             Err(PlanError::NoCandidates)
@@ -789,10 +708,7 @@ mod tests {
         cands.grasps[2].gradients[1] = f32::NAN;
         assert_eq!(
             candidate_kernel(&cands, &bw),
-            Err(PlanError::NonFinite {
-                what: "candidate grasp",
-                index: 2
-            })
+            Err(PlanError::NonFinite { what: "candidate grasp", index: 2 })
         );
         cands.grasps[2].gradients[1] = 0.0;
         cands.grasps[3].params[0] = f32::INFINITY;
@@ -803,55 +719,31 @@ mod tests {
         cands.grasps[3].params[0] = 0.0;
         let odd = random_object(&mut rng, 2, 5, 3);
         assert_eq!(candidate_kernel(&odd, &bw), Err(PlanError::OddGradients(5)));
-        let bad_bw = Bandwidths {
-            gradient: 0.0,
-            ..bw
-        };
+        let bad_bw = Bandwidths { gradient: 0.0, ..bw };
         assert!(matches!(
             candidate_kernel(&cands, &bad_bw),
             Err(PlanError::BadBandwidth { name: "C_d", .. })
         ));
-        let nan_bw = Bandwidths {
-            shape: f64::NAN,
-            ..bw
-        };
+        let nan_bw = Bandwidths { shape: f64::NAN, ..bw };
         assert!(matches!(
             candidate_kernel(&cands, &nan_bw),
             Err(PlanError::BadBandwidth { name: "C_s", .. })
         ));
         let other = random_object(&mut rng, 3, 8, 3);
-        let prior = PriorObject {
-            pf: vec![0.5; 3],
-            features: other,
-        };
+        let prior = PriorObject { pf: vec![0.5; 3], features: other };
         assert!(matches!(
             prior_kernel(&cands, &[prior], &bw),
-            Err(PlanError::LengthMismatch {
-                what: "prior grasp",
-                index: 0,
-                expected: 6,
-                found: 8
-            })
+            Err(PlanError::LengthMismatch { what: "prior grasp", index: 0, expected: 6, found: 8 })
         ));
         let ok = random_object(&mut rng, 3, 6, 3);
-        let prior = PriorObject {
-            pf: vec![0.5, 1.5, 0.5],
-            features: ok.clone(),
-        };
+        let prior = PriorObject { pf: vec![0.5, 1.5, 0.5], features: ok.clone() };
         assert_eq!(
             prior_kernel(&cands, &[prior], &bw),
-            Err(PlanError::BadProbability {
-                index: 1,
-                value: 1.5
-            })
+            Err(PlanError::BadProbability { index: 1, value: 1.5 })
         );
         assert_eq!(
             PriorObject::from_counts(ok.clone(), &[(1, 2), (3, 2), (0, 1)]),
-            Err(PlanError::BadCounts {
-                index: 1,
-                z: 3,
-                n: 2
-            })
+            Err(PlanError::BadCounts { index: 1, z: 3, n: 2 })
         );
         let p = PriorObject::from_counts(ok, &[(1, 2), (0, 5), (4, 4)]).unwrap();
         assert_eq!(p.pf, [0.5, 0.0, 1.0]);

@@ -69,12 +69,7 @@ pub enum PlanError {
         "{what} {index} has {found} values where {expected} were expected; every grasp and \
          object of a plan must use the same feature sizes"
     )]
-    LengthMismatch {
-        what: &'static str,
-        index: usize,
-        expected: usize,
-        found: usize,
-    },
+    LengthMismatch { what: &'static str, index: usize, expected: usize, found: usize },
     #[error(
         "depthmap gradient vectors have odd length {0}; they must hold the two contacts' \
          halves (features::feature_vector)"
@@ -173,10 +168,7 @@ mod tests {
             assert_eq!(p.to_string(), p.name());
         }
         assert_eq!(" DexNet ".parse::<Policy>(), Ok(Policy::Dexnet));
-        assert_eq!(
-            "ucb".parse::<Policy>(),
-            Err(PlanError::UnknownPolicy("ucb".into()))
-        );
+        assert_eq!("ucb".parse::<Policy>(), Err(PlanError::UnknownPolicy("ucb".into())));
         let msg = "ucb".parse::<Policy>().unwrap_err().to_string();
         assert!(msg.contains("uniform, thompson or dexnet"), "{msg}");
     }

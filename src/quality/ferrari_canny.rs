@@ -49,10 +49,7 @@ pub fn ferrari_canny_l1(wrenches: &[Wrench]) -> Real {
 /// `min h(w)` over the coordinate directions and all hyperplanes through 6 of the wrenches;
 /// equal to epsilon when the origin is inside the hull.
 fn nearest_facet_distance(g: &[Wrench]) -> Real {
-    let scale = g
-        .iter()
-        .flat_map(|w| w.iter())
-        .fold(0.0 as Real, |s, x| s.max(x.abs()));
+    let scale = g.iter().flat_map(|w| w.iter()).fold(0.0 as Real, |s, x| s.max(x.abs()));
     let mut best = Real::INFINITY;
     for k in 0..6 {
         let (mut hi, mut lo) = (Real::NEG_INFINITY, Real::INFINITY);
@@ -62,12 +59,7 @@ fn nearest_facet_distance(g: &[Wrench]) -> Real {
         }
         best = best.min(hi).min(-lo);
     }
-    let mut search = Search {
-        g,
-        best,
-        degenerate: DEGENERATE_REL * scale,
-        hint: 0,
-    };
+    let mut search = Search { g, best, degenerate: DEGENERATE_REL * scale, hint: 0 };
     let identity: [[Real; 6]; 6] =
         std::array::from_fn(|i| std::array::from_fn(|j| if i == j { 1.0 } else { 0.0 }));
     for (i0, p0) in g.iter().enumerate().take(g.len().saturating_sub(5)) {
@@ -249,16 +241,8 @@ mod tests {
             }
             compared += 1;
         }
-        eprintln!(
-            "worst relative epsilon error {:e} at set {} over {compared}",
-            worst.0, worst.1
-        );
-        assert!(
-            worst.0 < 1e-6,
-            "worst relative epsilon error {:e} at set {}",
-            worst.0,
-            worst.1
-        );
+        eprintln!("worst relative epsilon error {:e} at set {} over {compared}", worst.0, worst.1);
+        assert!(worst.0 < 1e-6, "worst relative epsilon error {:e} at set {}", worst.0, worst.1);
         assert!(compared >= 300);
     }
 
@@ -300,11 +284,7 @@ mod tests {
     fn epsilon_is_invariant_under_orthogonal_maps_and_permutations() {
         let fixture = Fixture::load();
         let mut rng = Rng::new(17);
-        for set in fixture
-            .sets
-            .iter()
-            .filter(|s| s.closure && s.index % 7 == 0 && s.count <= 24)
-        {
+        for set in fixture.sets.iter().filter(|s| s.closure && s.index % 7 == 0 && s.count <= 24) {
             let w = fixture.wrenches(set);
             let eps = ferrari_canny_l1(w);
             let mut moved = rotate_wrenches(&orthogonal6(&mut rng), w);
@@ -323,10 +303,7 @@ mod tests {
             last = eps;
         }
         // With a fixed torsional coefficient too (larger gamma, larger hull).
-        let fixed = WrenchParams {
-            torsion: Torsion::Fixed(0.002),
-            ..params
-        };
+        let fixed = WrenchParams { torsion: Torsion::Fixed(0.002), ..params };
         let mut last = 0.0;
         for mu in [0.1, 0.3, 0.5, 1.0] {
             let eps = ferrari_canny_l1(&WrenchSet::from_contacts(&contacts, mu, &fixed).unwrap());
@@ -345,26 +322,15 @@ mod tests {
         // h(w) >= epsilon for any unit w, so random directions never beat it.
         let fixture = Fixture::load();
         let mut rng = Rng::new(19);
-        for set in fixture
-            .sets
-            .iter()
-            .filter(|s| s.closure && s.index % 5 == 0)
-        {
+        for set in fixture.sets.iter().filter(|s| s.closure && s.index % 5 == 0) {
             let w = fixture.wrenches(set);
             let eps = ferrari_canny_l1(w);
             for _ in 0..200 {
                 let mut d: [Real; 6] = std::array::from_fn(|_| rng.normal());
                 let n = dot(&d, &d).sqrt();
                 d = d.map(|x| x / n);
-                let h = w
-                    .iter()
-                    .map(|x| dot(&d, x))
-                    .fold(Real::NEG_INFINITY, Real::max);
-                assert!(
-                    h >= eps * (1.0 - 1e-12),
-                    "set {}: h = {h} < eps = {eps}",
-                    set.index
-                );
+                let h = w.iter().map(|x| dot(&d, x)).fold(Real::NEG_INFINITY, Real::max);
+                assert!(h >= eps * (1.0 - 1e-12), "set {}: h = {h} < eps = {eps}", set.index);
             }
         }
     }

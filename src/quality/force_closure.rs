@@ -120,11 +120,7 @@ impl Tableau<'_> {
         let mut theta_max = Real::INFINITY;
         for row in rows {
             let a = sign * row[j];
-            let theta = if a > PIVOT_TOL {
-                (row[6] + HARRIS_TOL) / a
-            } else {
-                Real::INFINITY
-            };
+            let theta = if a > PIVOT_TOL { (row[6] + HARRIS_TOL) / a } else { Real::INFINITY };
             theta_max = if theta < theta_max { theta } else { theta_max };
         }
         if theta_max == Real::INFINITY {
@@ -151,11 +147,7 @@ impl Tableau<'_> {
             let mut best_a = 0.0;
             for (i, row) in rows.iter().enumerate() {
                 let a = sign * row[j];
-                let key = if a > PIVOT_TOL && row[6] <= theta_max * a {
-                    a
-                } else {
-                    0.0
-                };
+                let key = if a > PIVOT_TOL && row[6] <= theta_max * a { a } else { 0.0 };
                 if key > best_a {
                     best_a = key;
                     best = i;
@@ -234,9 +226,7 @@ fn solve(g: &[Wrench], rows: &mut [[Real; 8]], labels: &mut [u32]) -> bool {
             largest[k] = if a > largest[k] { a } else { largest[k] };
         }
     }
-    let scale = largest
-        .iter()
-        .fold(0.0, |s: Real, &a| if a > s { a } else { s });
+    let scale = largest.iter().fold(0.0, |s: Real, &a| if a > s { a } else { s });
     // The comparisons skip NaN, so finiteness is checked on the sums.
     if !(scale > 0.0 && scale.is_finite() && centroid.iter().all(|x| x.is_finite())) {
         return false;
@@ -267,14 +257,7 @@ fn solve(g: &[Wrench], rows: &mut [[Real; 8]], labels: &mut [u32]) -> bool {
     }
     // Not in closure as soon as the gauge z = 1 / R reaches this.
     let z_stop = 1.0 / (nq + CLOSURE_TOL);
-    let mut t = Tableau {
-        rows,
-        labels,
-        active: m,
-        obj,
-        cols: [0, 1, 2, 3, 4, 5],
-        bland: false,
-    };
+    let mut t = Tableau { rows, labels, active: m, obj, cols: [0, 1, 2, 3, 4, 5], bland: false };
 
     // Pass 1: pivot each free variable into the basis, moving it in its improving direction.
     // The free column with the largest reduced cost goes first, so this pass already climbs.
@@ -352,11 +335,7 @@ mod tests {
             if got != set.closure {
                 disagreements.push((set.index, set.kind.clone(), set.closure));
             }
-            if set.closure {
-                inside += 1
-            } else {
-                outside += 1
-            }
+            if set.closure { inside += 1 } else { outside += 1 }
         }
         assert!(
             disagreements.is_empty(),
@@ -374,15 +353,11 @@ mod tests {
         assert!(force_closure(&cross_polytope([0.0; 6])));
         // The origin at L1 distance 0.9 (twice), 1, 1.2 and 1.1 from the centre: inside, on the
         // boundary, outside.
-        assert!(force_closure(&cross_polytope([
-            0.9, 0.0, 0.0, 0.0, 0.0, 0.0
-        ])));
+        assert!(force_closure(&cross_polytope([0.9, 0.0, 0.0, 0.0, 0.0, 0.0])));
         assert!(force_closure(&cross_polytope([0.15; 6])));
         assert!(!force_closure(&cross_polytope([1.0 / 6.0; 6])));
         assert!(!force_closure(&cross_polytope([-0.2; 6])));
-        assert!(!force_closure(&cross_polytope([
-            0.0, 0.0, 0.0, 1.1, 0.0, 0.0
-        ])));
+        assert!(!force_closure(&cross_polytope([0.0, 0.0, 0.0, 1.1, 0.0, 0.0])));
         // Shrinking the polytope to a sliver of width 1e-6 keeps the origin inside; squashing one
         // axis to zero makes the hull flat.
         let mut thin = cross_polytope([0.0; 6]);
@@ -396,16 +371,13 @@ mod tests {
 
     #[test]
     fn simplex_contains_its_centroid_but_not_a_vertex() {
-        let mut simplex: Vec<Wrench> = (0..6)
-            .map(|k| std::array::from_fn(|i| if i == k { 1.0 } else { 0.0 }))
-            .collect();
+        let mut simplex: Vec<Wrench> =
+            (0..6).map(|k| std::array::from_fn(|i| if i == k { 1.0 } else { 0.0 })).collect();
         simplex.push([-1.0; 6]);
         assert!(force_closure(&simplex));
         let vertex = simplex[3];
-        let shifted: Vec<Wrench> = simplex
-            .iter()
-            .map(|w| std::array::from_fn(|k| w[k] - vertex[k]))
-            .collect();
+        let shifted: Vec<Wrench> =
+            simplex.iter().map(|w| std::array::from_fn(|k| w[k] - vertex[k])).collect();
         assert!(!force_closure(&shifted));
     }
 
@@ -425,9 +397,8 @@ mod tests {
     #[test]
     fn large_sets_take_the_heap_path() {
         let mut rng = Rng::new(7);
-        let mut cloud: Vec<Wrench> = (0..200)
-            .map(|_| std::array::from_fn(|_| rng.normal()))
-            .collect();
+        let mut cloud: Vec<Wrench> =
+            (0..200).map(|_| std::array::from_fn(|_| rng.normal())).collect();
         assert!(force_closure(&cloud));
         for w in cloud.iter_mut() {
             w[2] += 10.0;
@@ -443,30 +414,14 @@ mod tests {
         assert!(force_closure(&set));
         // Off-centre along the jaw faces and with the centre of mass elsewhere it still is.
         let shifted = [
-            Contact::new(
-                contacts[0].point + Vector3::new(0.0, 0.01, -0.02),
-                contacts[0].normal,
-            ),
-            Contact::new(
-                contacts[1].point + Vector3::new(0.0, 0.01, -0.02),
-                contacts[1].normal,
-            ),
+            Contact::new(contacts[0].point + Vector3::new(0.0, 0.01, -0.02), contacts[0].normal),
+            Contact::new(contacts[1].point + Vector3::new(0.0, 0.01, -0.02), contacts[1].normal),
         ];
-        let far = WrenchParams {
-            center_of_mass: Point3::new(0.01, -0.02, 0.005),
-            ..params
-        };
-        assert!(force_closure(
-            &WrenchSet::from_contacts(&shifted, 0.5, &far).unwrap()
-        ));
+        let far = WrenchParams { center_of_mass: Point3::new(0.01, -0.02, 0.005), ..params };
+        assert!(force_closure(&WrenchSet::from_contacts(&shifted, 0.5, &far).unwrap()));
         // Hard fingers cannot resist torsion about the grasp axis.
-        let hard = WrenchParams {
-            torsion: Torsion::None,
-            ..params
-        };
-        assert!(!force_closure(
-            &WrenchSet::from_contacts(&contacts, 0.5, &hard).unwrap()
-        ));
+        let hard = WrenchParams { torsion: Torsion::None, ..params };
+        assert!(!force_closure(&WrenchSet::from_contacts(&contacts, 0.5, &hard).unwrap()));
     }
 
     #[test]
@@ -533,12 +488,7 @@ mod tests {
             let w = fixture.wrenches(set);
             let q = orthogonal6(&mut rng);
             let mut moved = rotate_wrenches(&q, w);
-            assert_eq!(
-                force_closure(&moved),
-                set.closure,
-                "set {} rotated",
-                set.index
-            );
+            assert_eq!(force_closure(&moved), set.closure, "set {} rotated", set.index);
             moved.reverse();
             for x in moved.iter_mut() {
                 let s = 0.5 + rng.uniform();
@@ -585,32 +535,19 @@ mod tests {
             let base = closure_at(mu, &contacts, &params);
             let shift = Vector3::new(rng.normal(), rng.normal(), rng.normal());
             let translated = [Contact::new(p1 + shift, n1), Contact::new(p2 + shift, n2)];
-            let t_params = WrenchParams {
-                center_of_mass: com + shift,
-                ..params
-            };
-            assert_eq!(
-                closure_at(mu, &translated, &t_params),
-                base,
-                "trial {trial} translated"
-            );
+            let t_params = WrenchParams { center_of_mass: com + shift, ..params };
+            assert_eq!(closure_at(mu, &translated, &t_params), base, "trial {trial} translated");
             let motion =
                 crate::math::Isometry3::new(shift, unit_vector(&mut rng) * (rng.uniform() * 3.0));
             let moved: Vec<Contact> = contacts
                 .iter()
                 .map(|c| Contact::new(motion * c.point, motion * c.normal))
                 .collect();
-            let m_params = WrenchParams {
-                center_of_mass: motion * com,
-                ..params
-            };
+            let m_params = WrenchParams { center_of_mass: motion * com, ..params };
             let after = closure_at(mu, &moved, &m_params);
             if surely_in {
                 decided_in += 1;
-                assert!(
-                    after && base,
-                    "trial {trial}: in closure before the motion, not after"
-                );
+                assert!(after && base, "trial {trial}: in closure before the motion, not after");
             }
             if surely_out {
                 decided_out += 1;
@@ -620,9 +557,6 @@ mod tests {
                 );
             }
         }
-        assert!(
-            decided_in > 300 && decided_out > 300,
-            "{decided_in} in, {decided_out} out"
-        );
+        assert!(decided_in > 300 && decided_out > 300, "{decided_in} in, {decided_out} out");
     }
 }

@@ -115,9 +115,7 @@ pub(crate) mod testutil {
     }
 
     pub(crate) fn rotate_wrenches(q: &[[Real; 6]; 6], w: &[Wrench]) -> Vec<Wrench> {
-        w.iter()
-            .map(|x| std::array::from_fn(|i| (0..6).map(|t| q[i][t] * x[t]).sum()))
-            .collect()
+        w.iter().map(|x| std::array::from_fn(|i| (0..6).map(|t| q[i][t] * x[t]).sum())).collect()
     }
 
     /// Jaw contacts at (+-a, 0, 0) on a box centred on the origin, normals pointing inward and
@@ -227,17 +225,10 @@ pub(crate) mod testutil {
         let mut a = Rng::new(3);
         let mut b = Rng::new(3);
         let xs: Vec<Real> = (0..20000).map(|_| a.normal()).collect();
-        assert!(
-            xs.iter()
-                .zip((0..20000).map(|_| b.normal()))
-                .all(|(x, y)| *x == y)
-        );
+        assert!(xs.iter().zip((0..20000).map(|_| b.normal())).all(|(x, y)| *x == y));
         let mean = xs.iter().sum::<Real>() / xs.len() as Real;
         let var = xs.iter().map(|x| (x - mean) * (x - mean)).sum::<Real>() / xs.len() as Real;
-        assert!(
-            mean.abs() < 0.03 && (var - 1.0).abs() < 0.05,
-            "{mean} {var}"
-        );
+        assert!(mean.abs() < 0.03 && (var - 1.0).abs() < 0.05, "{mean} {var}");
     }
 }
 

@@ -36,7 +36,8 @@ impl Default for Uncertainty {
 
 impl Uncertainty {
     /// No noise at all: P_F becomes the deterministic force closure of the grasp.
-    pub const NONE: Uncertainty = Uncertainty { sigma_translation: 0.0, sigma_rotation: 0.0, sigma_friction: 0.0 };
+    pub const NONE: Uncertainty =
+        Uncertainty { sigma_translation: 0.0, sigma_rotation: 0.0, sigma_friction: 0.0 };
 }
 
 /// Everything one quality evaluation needs.
@@ -60,7 +61,9 @@ pub fn se3_exp(t: &Vector3, w: &Vector3) -> (Matrix3, Vector3) {
         Matrix3::identity() + wx * 0.5
     } else {
         let t2 = theta * theta;
-        Matrix3::identity() + wx * ((1.0 - theta.cos()) / t2) + wx * wx * ((theta - theta.sin()) / (t2 * theta))
+        Matrix3::identity()
+            + wx * ((1.0 - theta.cos()) / t2)
+            + wx * wx * ((theta - theta.sin()) / (t2 * theta))
     };
     (r, v * t)
 }
@@ -71,7 +74,12 @@ fn normal3<R: Rng>(rng: &mut R, sigma: Real) -> Vector3 {
 }
 
 /// Draws one perturbed grasp (in the object's frame) and friction coefficient.
-pub fn perturb<R: Rng>(grasp: &Grasp, friction: Real, u: &Uncertainty, rng: &mut R) -> (Grasp, Real) {
+pub fn perturb<R: Rng>(
+    grasp: &Grasp,
+    friction: Real,
+    u: &Uncertainty,
+    rng: &mut R,
+) -> (Grasp, Real) {
     // Object pose: world_from_obj = exp(xi_o); the grasp seen from the moved object.
     let (r_o, t_o) = se3_exp(&normal3(rng, u.sigma_translation), &normal3(rng, u.sigma_rotation));
     // Gripper pose, in the gripper's frame [axis, t1, t2] at the jaw centre.
@@ -131,8 +139,18 @@ mod tests {
             ));
         }
         let f = vec![
-            [0, 2, 1], [1, 2, 3], [4, 5, 6], [5, 7, 6], [0, 1, 4], [1, 5, 4],
-            [2, 6, 3], [3, 6, 7], [0, 4, 2], [2, 4, 6], [1, 3, 5], [3, 7, 5],
+            [0, 2, 1],
+            [1, 2, 3],
+            [4, 5, 6],
+            [5, 7, 6],
+            [0, 1, 4],
+            [1, 5, 4],
+            [2, 6, 3],
+            [3, 6, 7],
+            [0, 4, 2],
+            [2, 4, 6],
+            [1, 3, 5],
+            [3, 7, 5],
         ];
         crate::mesh::TriMesh::new(v, f)
     }
@@ -160,23 +178,35 @@ mod tests {
 
     #[test]
     fn without_noise_pf_is_the_deterministic_closure() {
-        let grid = compute(&box_mesh([0.03, 0.02, 0.04]), &SdfParams { dim: 60, padding: 5 }).unwrap();
+        let grid =
+            compute(&box_mesh([0.03, 0.02, 0.04]), &SdfParams { dim: 60, padding: 5 }).unwrap();
         let view = grid.view();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
         let across = Grasp { center: Point3::origin(), axis: Vector3::x() };
-        assert_eq!(robust_closure(&view, &across, &params(Uncertainty::NONE), &mut rng), (200, 200));
+        assert_eq!(
+            robust_closure(&view, &across, &params(Uncertainty::NONE), &mut rng),
+            (200, 200)
+        );
         // An axis outside both friction cones is never in closure.
-        let tilted = Grasp { center: Point3::origin(), axis: Vector3::new(1.0, 0.0, 1.2).normalize() };
+        let tilted =
+            Grasp { center: Point3::origin(), axis: Vector3::new(1.0, 0.0, 1.2).normalize() };
         assert_eq!(robust_closure(&view, &tilted, &params(Uncertainty::NONE), &mut rng).0, 0);
     }
 
     #[test]
     fn a_grasp_across_the_middle_beats_one_near_a_corner() {
-        let grid = compute(&box_mesh([0.03, 0.02, 0.04]), &SdfParams { dim: 60, padding: 5 }).unwrap();
+        let grid =
+            compute(&box_mesh([0.03, 0.02, 0.04]), &SdfParams { dim: 60, padding: 5 }).unwrap();
         let view = grid.view();
         let p = params(Uncertainty::default());
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
-        let middle = robust_closure(&view, &Grasp { center: Point3::origin(), axis: Vector3::x() }, &p, &mut rng).0;
+        let middle = robust_closure(
+            &view,
+            &Grasp { center: Point3::origin(), axis: Vector3::x() },
+            &p,
+            &mut rng,
+        )
+        .0;
         let corner = robust_closure(
             &view,
             &Grasp { center: Point3::new(0.0, 0.017, 0.037), axis: Vector3::x() },
@@ -189,12 +219,17 @@ mod tests {
 
     #[test]
     fn pf_approaches_the_deterministic_answer_as_noise_vanishes() {
-        let grid = compute(&box_mesh([0.03, 0.02, 0.04]), &SdfParams { dim: 60, padding: 5 }).unwrap();
+        let grid =
+            compute(&box_mesh([0.03, 0.02, 0.04]), &SdfParams { dim: 60, padding: 5 }).unwrap();
         let view = grid.view();
         let g = Grasp { center: Point3::new(0.0, 0.01, 0.0), axis: Vector3::x() };
         let mut last = 0;
         for scale in [1.0, 0.3, 0.1, 0.01] {
-            let u = Uncertainty { sigma_translation: 0.005 * scale, sigma_rotation: 0.1 * scale, sigma_friction: 0.1 * scale };
+            let u = Uncertainty {
+                sigma_translation: 0.005 * scale,
+                sigma_rotation: 0.1 * scale,
+                sigma_friction: 0.1 * scale,
+            };
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
             let z = robust_closure(&view, &g, &params(u), &mut rng).0;
             assert!(z + 10 >= last, "P_F fell from {last} to {z} as noise shrank to {scale}");

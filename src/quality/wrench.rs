@@ -109,9 +109,7 @@ impl WrenchParams {
             cone_facets: DEFAULT_CONE_FACETS,
             center_of_mass,
             torque_scaling,
-            torsion: Torsion::UniformPatch {
-                radius: DEFAULT_PATCH_RADIUS,
-            },
+            torsion: Torsion::UniformPatch { radius: DEFAULT_PATCH_RADIUS },
         }
     }
 
@@ -126,9 +124,7 @@ impl WrenchParams {
             return Err(WrenchError::Friction { mu });
         }
         if self.cone_facets < 3 {
-            return Err(WrenchError::ConeFacets {
-                facets: self.cone_facets,
-            });
+            return Err(WrenchError::ConeFacets { facets: self.cone_facets });
         }
         let rho = self.torque_scaling;
         if !(rho.is_finite() && rho > 0.0) {
@@ -136,9 +132,7 @@ impl WrenchParams {
         }
         let com = self.center_of_mass;
         if !(com.x.is_finite() && com.y.is_finite() && com.z.is_finite()) {
-            return Err(WrenchError::CenterOfMass {
-                com: [com.x, com.y, com.z],
-            });
+            return Err(WrenchError::CenterOfMass { com: [com.x, com.y, com.z] });
         }
         let gamma = self.torsion.gamma(mu);
         if !(gamma.is_finite() && gamma >= 0.0) {
@@ -188,16 +182,12 @@ fn emit_contact_wrenches(
     params.validate(mu)?;
     let p = contact.point;
     if !(p.x.is_finite() && p.y.is_finite() && p.z.is_finite()) {
-        return Err(WrenchError::Point {
-            point: [p.x, p.y, p.z],
-        });
+        return Err(WrenchError::Point { point: [p.x, p.y, p.z] });
     }
     let raw = contact.normal;
     let norm = raw.norm();
     if !(norm.is_finite() && norm > 0.0) {
-        return Err(WrenchError::Normal {
-            normal: [raw.x, raw.y, raw.z],
-        });
+        return Err(WrenchError::Normal { normal: [raw.x, raw.y, raw.z] });
     }
     let n = raw / norm;
     let (t1, t2) = tangent_basis(&n);
@@ -253,10 +243,7 @@ impl Default for WrenchSet {
 
 impl WrenchSet {
     pub const fn new() -> Self {
-        Self {
-            len: 0,
-            wrenches: [[0.0; 6]; MAX_WRENCHES],
-        }
+        Self { len: 0, wrenches: [[0.0; 6]; MAX_WRENCHES] }
     }
 
     /// The wrench set of all `contacts`, each with friction coefficient `mu`.
@@ -280,9 +267,7 @@ impl WrenchSet {
         params: &WrenchParams,
     ) -> Result<(), WrenchError> {
         if self.len + params.wrenches_per_contact() > MAX_WRENCHES {
-            return Err(WrenchError::Capacity {
-                capacity: MAX_WRENCHES,
-            });
+            return Err(WrenchError::Capacity { capacity: MAX_WRENCHES });
         }
         let start = self.len;
         let mut len = self.len;
@@ -298,9 +283,7 @@ impl WrenchSet {
     /// Appends one wrench.
     pub fn push(&mut self, wrench: Wrench) -> Result<(), WrenchError> {
         if self.len == MAX_WRENCHES {
-            return Err(WrenchError::Capacity {
-                capacity: MAX_WRENCHES,
-            });
+            return Err(WrenchError::Capacity { capacity: MAX_WRENCHES });
         }
         self.wrenches[self.len] = wrench;
         self.len += 1;
@@ -362,13 +345,8 @@ mod tests {
     #[test]
     fn tangent_basis_is_orthonormal_and_right_handed() {
         let mut rng = Rng::new(1);
-        let mut normals = vec![
-            Vector3::x(),
-            -Vector3::x(),
-            Vector3::y(),
-            Vector3::z(),
-            -Vector3::z(),
-        ];
+        let mut normals =
+            vec![Vector3::x(), -Vector3::x(), Vector3::y(), Vector3::z(), -Vector3::z()];
         normals.push(Vector3::new(1.0, 0.0, 1e-300).normalize());
         normals.push(Vector3::new(0.0, 1.0, -0.0));
         normals.extend((0..1000).map(|_| unit(&mut rng)));
@@ -388,10 +366,8 @@ mod tests {
         let mut rng = Rng::new(2);
         for _ in 0..200 {
             let n = unit(&mut rng);
-            let contact = Contact::new(
-                Point3::new(rng.normal(), rng.normal(), rng.normal()),
-                n * 3.0,
-            );
+            let contact =
+                Contact::new(Point3::new(rng.normal(), rng.normal(), rng.normal()), n * 3.0);
             let com = Point3::new(rng.normal(), rng.normal(), rng.normal());
             let mu = rng.uniform() * 1.5;
             let mut params = WrenchParams::new(com, 0.05 + rng.uniform());
@@ -410,11 +386,7 @@ mod tests {
                 let theta = 2.0 * std::f64::consts::PI * k as Real / l as Real;
                 let expected = n + (t1 * theta.cos() + t2 * theta.sin()) * mu;
                 assert_relative_eq!(f, expected, epsilon = 1e-13);
-                assert_relative_eq!(
-                    Vector3::new(w[3], w[4], w[5]),
-                    arm.cross(&f),
-                    epsilon = 1e-13
-                );
+                assert_relative_eq!(Vector3::new(w[3], w[4], w[5]), arm.cross(&f), epsilon = 1e-13);
                 mean += f / l as Real;
             }
             assert_relative_eq!(mean, n, epsilon = 1e-13);
@@ -445,22 +417,16 @@ mod tests {
             epsilon = 1e-18
         );
         assert_relative_eq!(
-            Torsion::DexNet {
-                finger_radius: 0.005
-            }
-            .gamma(0.5),
+            Torsion::DexNet { finger_radius: 0.005 }.gamma(0.5),
             std::f64::consts::PI * 0.005 * 0.005 * 0.5,
             epsilon = 1e-18
         );
         let mut params = WrenchParams::new(Point3::origin(), 0.1);
         params.torsion = Torsion::None;
         assert_eq!(params.wrenches_per_contact(), 8);
-        let set = WrenchSet::from_contacts(
-            &[Contact::new(Point3::origin(), Vector3::x())],
-            0.5,
-            &params,
-        )
-        .unwrap();
+        let set =
+            WrenchSet::from_contacts(&[Contact::new(Point3::origin(), Vector3::x())], 0.5, &params)
+                .unwrap();
         assert_eq!(set.len(), 8);
     }
 
@@ -476,28 +442,19 @@ mod tests {
             (
                 good,
                 0.5,
-                WrenchParams {
-                    cone_facets: 2,
-                    ..params
-                },
+                WrenchParams { cone_facets: 2, ..params },
                 WrenchError::ConeFacets { facets: 2 },
             ),
             (
                 good,
                 0.5,
-                WrenchParams {
-                    torque_scaling: 0.0,
-                    ..params
-                },
+                WrenchParams { torque_scaling: 0.0, ..params },
                 WrenchError::TorqueScaling { rho: 0.0 },
             ),
             (
                 good,
                 0.5,
-                WrenchParams {
-                    torsion: Torsion::Fixed(-1.0),
-                    ..params
-                },
+                WrenchParams { torsion: Torsion::Fixed(-1.0), ..params },
                 WrenchError::Torsion { gamma: -1.0 },
             ),
             (
@@ -525,10 +482,8 @@ mod tests {
             set.push_contact(&nan_point, 0.5, &params),
             Err(WrenchError::Point { .. })
         ));
-        let nan_com = WrenchParams {
-            center_of_mass: Point3::new(0.0, Real::INFINITY, 0.0),
-            ..params
-        };
+        let nan_com =
+            WrenchParams { center_of_mass: Point3::new(0.0, Real::INFINITY, 0.0), ..params };
         assert!(matches!(
             set.push_contact(&good, 0.5, &nan_com),
             Err(WrenchError::CenterOfMass { .. })
@@ -546,20 +501,13 @@ mod tests {
         assert_eq!(set.len(), 60);
         assert_eq!(
             set.push_contact(&contact, 0.5, &params),
-            Err(WrenchError::Capacity {
-                capacity: MAX_WRENCHES
-            })
+            Err(WrenchError::Capacity { capacity: MAX_WRENCHES })
         );
         assert_eq!(set.len(), 60);
         for _ in 60..MAX_WRENCHES {
             set.push([0.0; 6]).unwrap();
         }
-        assert_eq!(
-            set.push([0.0; 6]),
-            Err(WrenchError::Capacity {
-                capacity: MAX_WRENCHES
-            })
-        );
+        assert_eq!(set.push([0.0; 6]), Err(WrenchError::Capacity { capacity: MAX_WRENCHES }));
         set.clear();
         assert!(set.is_empty());
     }
@@ -578,11 +526,7 @@ mod tests {
                 cone_facets: geometry.cone_facets,
                 center_of_mass: geometry.center_of_mass,
                 torque_scaling: geometry.torque_scaling,
-                torsion: if geometry.soft {
-                    Torsion::Fixed(geometry.gamma)
-                } else {
-                    Torsion::None
-                },
+                torsion: if geometry.soft { Torsion::Fixed(geometry.gamma) } else { Torsion::None },
             };
             let mut out = Vec::new();
             for contact in &geometry.contacts {
@@ -601,9 +545,6 @@ mod tests {
             }
             checked += 1;
         }
-        assert!(
-            checked >= 300,
-            "only {checked} contact-built sets in the fixture"
-        );
+        assert!(checked >= 300, "only {checked} contact-built sets in the fixture");
     }
 }

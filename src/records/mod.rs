@@ -58,5 +58,6 @@ where
         + for<'a> rkyv::bytecheck::CheckBytes<rkyv::api::high::HighValidator<'a, rkyv::rancor::Error>>
         + rkyv::Deserialize<T, rkyv::api::high::HighDeserializer<rkyv::rancor::Error>>,
 {
-    rkyv::from_bytes::<T, rkyv::rancor::Error>(bytes).map_err(|e| RecordError::Invalid(e.to_string()))
+    rkyv::from_bytes::<T, rkyv::rancor::Error>(bytes)
+        .map_err(|e| RecordError::Invalid(e.to_string()))
 }

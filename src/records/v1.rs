@@ -118,7 +118,8 @@ impl MeshRecord {
     /// decompressed, and stops at `max_bytes`, so a hostile blob cannot exhaust memory.
     pub fn decode(bytes: &[u8], max_bytes: usize) -> Result<Self, RecordError> {
         use std::io::Read;
-        let decoder = zstd::stream::read::Decoder::new(bytes).map_err(|e| RecordError::Decompress(e.to_string()))?;
+        let decoder = zstd::stream::read::Decoder::new(bytes)
+            .map_err(|e| RecordError::Decompress(e.to_string()))?;
         let mut raw = Vec::new();
         decoder
             .take(max_bytes as u64 + 1)
@@ -153,18 +154,25 @@ impl ArchivedSdfRecord {
         let rec: &ArchivedSdfRecord = super::access(bytes)?;
         let dim = rec.params.dim.to_native() as usize;
         if dim < 2 || dim.checked_pow(3) != Some(rec.values.len()) {
-            return Err(RecordError::Inconsistent(format!("{} values for a {dim}^3 grid", rec.values.len())));
+            return Err(RecordError::Inconsistent(format!(
+                "{} values for a {dim}^3 grid",
+                rec.values.len()
+            )));
         }
         if !(rec.voxel_size.to_native() > 0.0 && rec.voxel_size.to_native().is_finite())
             || rec.origin.iter().any(|c| !c.to_native().is_finite())
         {
-            return Err(RecordError::Inconsistent("voxel size or origin is not a positive finite number".into()));
+            return Err(RecordError::Inconsistent(
+                "voxel size or origin is not a positive finite number".into(),
+            ));
         }
         Ok(rec)
     }
 
     /// A query view reading the archived values in place (no copy of the grid).
-    pub fn view(&self) -> Result<crate::sdf::SdfView<'_, [rkyv::primitive::ArchivedF32]>, crate::sdf::SdfError> {
+    pub fn view(
+        &self,
+    ) -> Result<crate::sdf::SdfView<'_, [rkyv::primitive::ArchivedF32]>, crate::sdf::SdfError> {
         crate::sdf::SdfView::new(
             self.params.dim.to_native(),
             self.origin.map(|c| c.to_native()),
@@ -379,7 +387,11 @@ mod tests {
     #[test]
     fn mesh_record_round_trips_and_rejects_bad_indices() {
         let mesh = TriMesh::new(
-            vec![Point3::new(0.0, 0.0, 0.0), Point3::new(1.0, 0.0, 0.0), Point3::new(0.0, 1.0, 0.0)],
+            vec![
+                Point3::new(0.0, 0.0, 0.0),
+                Point3::new(1.0, 0.0, 0.0),
+                Point3::new(0.0, 1.0, 0.0),
+            ],
             vec![[0, 1, 2]],
         );
         let bytes = MeshRecord::from_mesh(&mesh).encode();

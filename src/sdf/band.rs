@@ -92,16 +92,12 @@ fn raster_tri(t: &[[f64; 3]; 3]) -> RasterTri {
     };
     // A triangle whose area is tiny against its edges has no reliable normal: treat it as its
     // three edges only.
-    let scale = triangle::dot(ab, ab)
-        .max(triangle::dot(bc, bc))
-        .max(triangle::dot(ca, ca));
+    let scale = triangle::dot(ab, ab).max(triangle::dot(bc, bc)).max(triangle::dot(ca, ca));
     let flat = nl > 1e-12 * scale && nl > 0.0;
     let centre = [0, 1, 2].map(|k| (a[k] + b[k] + c[k]) / 3.0);
-    let reach = [a, b, c]
-        .iter()
-        .map(|v| triangle::norm(triangle::sub(*v, centre)))
-        .fold(0.0, f64::max)
-        + BAND;
+    let reach =
+        [a, b, c].iter().map(|v| triangle::norm(triangle::sub(*v, centre))).fold(0.0, f64::max)
+            + BAND;
     let mut rt = RasterTri {
         a: f32x3(a),
         ab: f32x3(ab),
@@ -346,16 +342,7 @@ fn raster_slab<const N: usize>(
         let py = (y - t.a[1] as f64) as f32;
         let row = j * dim;
         let len = k1 - k0 + 1;
-        raster_row::<N>(
-            t,
-            f,
-            px,
-            py,
-            k0,
-            len,
-            &mut d2[row + k0..],
-            &mut ids[row + k0..],
-        );
+        raster_row::<N>(t, f, px, py, k0, len, &mut d2[row + k0..], &mut ids[row + k0..]);
     }
 }
 
@@ -469,14 +456,8 @@ fn relax_rows(
     let (d2, qx, qy, qz) = dst;
     let (sx, sy, sz) = src;
     let n = d2.len();
-    let (qx, qy, qz, sx, sy, sz) = (
-        &mut qx[..n],
-        &mut qy[..n],
-        &mut qz[..n],
-        &sx[..n],
-        &sy[..n],
-        &sz[..n],
-    );
+    let (qx, qy, qz, sx, sy, sz) =
+        (&mut qx[..n], &mut qy[..n], &mut qz[..n], &sx[..n], &sy[..n], &sz[..n]);
     for k in 0..n {
         relax(
             &mut d2[k],
@@ -586,10 +567,7 @@ unsafe fn sweep_row(
         )
     };
     let (x, y) = (i as f32, j as f32);
-    for s in [up_i.map(|u| row(u, j)), up_j.map(|u| row(i, u))]
-        .into_iter()
-        .flatten()
-    {
+    for s in [up_i.map(|u| row(u, j)), up_j.map(|u| row(i, u))].into_iter().flatten() {
         // SAFETY: a different row from `t`, not written while this runs.
         let (sx, sy, sz) = unsafe {
             (

@@ -146,15 +146,7 @@ impl Bvh {
                 chi[a] = chi[a].max(it.centroid[a]);
             }
         }
-        self.nodes.push(Node {
-            lo,
-            hi,
-            first: 0,
-            count: 0,
-            slot: NO_SLOT,
-            c: [0.0; 3],
-            far2: 0.0,
-        });
+        self.nodes.push(Node { lo, hi, first: 0, count: 0, slot: NO_SLOT, c: [0.0; 3], far2: 0.0 });
         if items.len() <= LEAF_SIZE {
             self.nodes[index].first = self.ids.len() as u32;
             self.nodes[index].count = items.len() as u32;
@@ -178,9 +170,7 @@ impl Bvh {
         let mid = items.len() / 2;
         // Ties broken by face id keep the build independent of the input permutation's history.
         items.select_nth_unstable_by(mid, |p, q| {
-            p.centroid[axis]
-                .total_cmp(&q.centroid[axis])
-                .then(p.id.cmp(&q.id))
+            p.centroid[axis].total_cmp(&q.centroid[axis]).then(p.id.cmp(&q.id))
         });
         let (left, right) = items.split_at_mut(mid);
         self.build(left, src, slots);
@@ -352,11 +342,7 @@ impl Bvh {
             let dl = box_dist2(&self.nodes[l as usize], q);
             let dr = box_dist2(&self.nodes[r as usize], q);
             // Push the farther child first so the nearer is visited next.
-            let (first, second) = if dl <= dr {
-                ((r, dr), (l, dl))
-            } else {
-                ((l, dl), (r, dr))
-            };
+            let (first, second) = if dl <= dr { ((r, dr), (l, dl)) } else { ((l, dl), (r, dr)) };
             if sp + 2 > stack.len() {
                 break;
             }
@@ -430,13 +416,7 @@ fn leaf_moments(node: &Node, tris: &[[[f64; 3]; 3]]) -> (Moments, f64) {
             r2 = r2.max(dot(d, d));
         }
     }
-    let mo = Moments {
-        c,
-        far2: BETA * BETA * r2,
-        n: nsum,
-        m,
-        q,
-    };
+    let mo = Moments { c, far2: BETA * BETA * r2, n: nsum, m, q };
     (mo, area)
 }
 
@@ -481,13 +461,7 @@ fn combine(node: &Node, (ml, al): (Moments, f64), (mr, ar): (Moments, f64)) -> (
         corner2 += d * d;
     }
     let rad = rad_children.min(corner2.sqrt());
-    let mo = Moments {
-        c,
-        far2: BETA * BETA * rad * rad,
-        n: nsum,
-        m,
-        q,
-    };
+    let mo = Moments { c, far2: BETA * BETA * rad * rad, n: nsum, m, q };
     (mo, area)
 }
 
@@ -532,11 +506,7 @@ fn permute<T: Copy>(v: &mut [T], ids: &[u32]) {
 
 #[inline]
 fn mid(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [
-        0.5 * (a[0] + b[0]),
-        0.5 * (a[1] + b[1]),
-        0.5 * (a[2] + b[2]),
-    ]
+    [0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1]), 0.5 * (a[2] + b[2])]
 }
 
 #[inline]
@@ -616,17 +586,12 @@ mod tests {
             ([3.0, 0.0, 0.0], 0.0),
             ([0.0, 0.0, 1.5], 0.0),
         ] {
-            let exact: f64 = tris
-                .iter()
-                .map(|t| triangle::solid_angle(q, t[0], t[1], t[2]))
-                .sum::<f64>()
-                * INV_4PI;
+            let exact: f64 =
+                tris.iter().map(|t| triangle::solid_angle(q, t[0], t[1], t[2])).sum::<f64>()
+                    * INV_4PI;
             let fast = bvh.winding_number(q);
             assert!((exact - want).abs() < 1e-9, "{q:?}: exact {exact}");
-            assert!(
-                (fast - exact).abs() < 3e-3,
-                "{q:?}: fast {fast} exact {exact}"
-            );
+            assert!((fast - exact).abs() < 3e-3, "{q:?}: fast {fast} exact {exact}");
         }
     }
 
@@ -637,16 +602,10 @@ mod tests {
         let mut worst: f64 = 0.0;
         for i in 0..400 {
             let s = i as f64;
-            let q = [
-                (s * 0.37).sin() * 1.3,
-                (s * 0.71).cos() * 1.3,
-                (s * 0.13).sin() * 1.3,
-            ];
-            let exact: f64 = tris
-                .iter()
-                .map(|t| triangle::solid_angle(q, t[0], t[1], t[2]))
-                .sum::<f64>()
-                * INV_4PI;
+            let q = [(s * 0.37).sin() * 1.3, (s * 0.71).cos() * 1.3, (s * 0.13).sin() * 1.3];
+            let exact: f64 =
+                tris.iter().map(|t| triangle::solid_angle(q, t[0], t[1], t[2])).sum::<f64>()
+                    * INV_4PI;
             worst = worst.max((bvh.winding_number(q) - exact).abs());
         }
         assert!(worst < 3e-3, "worst fast winding number error {worst}");
@@ -692,7 +651,10 @@ mod tests {
             }
             let mut ids = bvh.ids.clone();
             ids.sort_unstable();
-            assert!(ids.iter().enumerate().all(|(k, &id)| id as usize == k), "{n}: ids not a permutation");
+            assert!(
+                ids.iter().enumerate().all(|(k, &id)| id as usize == k),
+                "{n}: ids not a permutation"
+            );
         }
     }
 
@@ -702,11 +664,7 @@ mod tests {
         let bvh = Bvh::new(&tris);
         for i in 0..200 {
             let s = i as f64;
-            let q = [
-                (s * 0.3).sin() * 2.0,
-                (s * 0.5).cos() * 2.0,
-                (s * 0.11).sin(),
-            ];
+            let q = [(s * 0.3).sin() * 2.0, (s * 0.5).cos() * 2.0, (s * 0.11).sin()];
             let (d2, id, _) = bvh.nearest(q).unwrap();
             let brute = tris
                 .iter()

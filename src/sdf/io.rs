@@ -110,10 +110,7 @@ pub fn read_npy(r: &mut impl Read) -> io::Result<(u32, Vec<f32>)> {
         .split(',')
         .map(str::trim)
         .filter(|s| !s.is_empty())
-        .map(|s| {
-            s.parse()
-                .map_err(|_| bad("npy shape is not a list of integers"))
-        })
+        .map(|s| s.parse().map_err(|_| bad("npy shape is not a list of integers")))
         .collect::<io::Result<_>>()?;
     if dims.len() != 3 || dims[0] != dims[1] || dims[1] != dims[2] {
         return Err(bad(format!("npy shape {dims:?} is not cubic")));
@@ -121,10 +118,8 @@ pub fn read_npy(r: &mut impl Read) -> io::Result<(u32, Vec<f32>)> {
     let n = (dims[0] as usize).pow(3);
     let mut bytes = vec![0u8; 4 * n];
     r.read_exact(&mut bytes)?;
-    let values = bytes
-        .chunks_exact(4)
-        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-        .collect();
+    let values =
+        bytes.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
     Ok((dims[0], values))
 }
 
@@ -135,46 +130,31 @@ pub fn read_sdf(r: impl Read) -> io::Result<SdfGrid> {
         || -> io::Result<String> { lines.next().ok_or_else(|| bad("sdf file ends early"))? };
     let dims: Vec<u32> = next()?
         .split_whitespace()
-        .map(|s| {
-            s.parse()
-                .map_err(|_| bad("sdf dimensions are not integers"))
-        })
+        .map(|s| s.parse().map_err(|_| bad("sdf dimensions are not integers")))
         .collect::<io::Result<_>>()?;
     if dims.len() != 3 || dims[0] != dims[1] || dims[1] != dims[2] {
         return Err(bad(format!("sdf dimensions {dims:?} are not cubic")));
     }
     let origin: Vec<f64> = next()?
         .split_whitespace()
-        .map(|s| {
-            s.parse()
-                .map_err(|_| bad("sdf origin is not three numbers"))
-        })
+        .map(|s| s.parse().map_err(|_| bad("sdf origin is not three numbers")))
         .collect::<io::Result<_>>()?;
     if origin.len() != 3 {
         return Err(bad("sdf origin is not three numbers"));
     }
-    let voxel_size: f64 = next()?
-        .trim()
-        .parse()
-        .map_err(|_| bad("sdf voxel size is not a number"))?;
+    let voxel_size: f64 =
+        next()?.trim().parse().map_err(|_| bad("sdf voxel size is not a number"))?;
     let d = dims[0] as usize;
     let mut values = vec![0.0f32; d * d * d];
     for k in 0..d {
         for j in 0..d {
             for i in 0..d {
-                values[(i * d + j) * d + k] = next()?
-                    .trim()
-                    .parse()
-                    .map_err(|_| bad("sdf value is not a number"))?;
+                values[(i * d + j) * d + k] =
+                    next()?.trim().parse().map_err(|_| bad("sdf value is not a number"))?;
             }
         }
     }
-    Ok(SdfGrid {
-        dim: dims[0],
-        origin: [origin[0], origin[1], origin[2]],
-        voxel_size,
-        values,
-    })
+    Ok(SdfGrid { dim: dims[0], origin: [origin[0], origin[1], origin[2]], voxel_size, values })
 }
 
 #[cfg(test)]
@@ -183,15 +163,8 @@ mod tests {
 
     fn grid() -> SdfGrid {
         let d = 5usize;
-        let values = (0..d * d * d)
-            .map(|n| n as f32 * 0.25 - 7.0 + 1e-3)
-            .collect();
-        SdfGrid {
-            dim: 5,
-            origin: [-0.1, 0.2, 1e-3],
-            voxel_size: 0.0125,
-            values,
-        }
+        let values = (0..d * d * d).map(|n| n as f32 * 0.25 - 7.0 + 1e-3).collect();
+        SdfGrid { dim: 5, origin: [-0.1, 0.2, 1e-3], voxel_size: 0.0125, values }
     }
 
     #[test]

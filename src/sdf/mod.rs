@@ -61,10 +61,7 @@ pub struct SdfParams {
 impl Default for SdfParams {
     /// 100^3 cells with 5 cells of padding, the paper's grid.
     fn default() -> Self {
-        SdfParams {
-            dim: 100,
-            padding: 5,
-        }
+        SdfParams { dim: 100, padding: 5 }
     }
 }
 
@@ -101,17 +98,9 @@ pub enum SdfError {
     #[error("vertex {index} has a non-finite coordinate; clean the mesh first")]
     NonFiniteVertex { index: usize },
     #[error("face {face} refers to vertex {vertex} but the mesh has {count} vertices")]
-    BadFaceIndex {
-        face: usize,
-        vertex: u32,
-        count: usize,
-    },
+    BadFaceIndex { face: usize, vertex: u32, count: usize },
     #[error("grid has {found} values but dimension {dim} needs {expected}")]
-    ValuesLength {
-        dim: u32,
-        expected: usize,
-        found: usize,
-    },
+    ValuesLength { dim: u32, expected: usize, found: usize },
     #[error("voxel size {0} is not a positive finite number")]
     BadVoxelSize(f64),
     #[error("grid origin {0:?} is not finite")]
@@ -157,17 +146,10 @@ impl SdfGrid {
 pub fn grid_frame(mesh: &TriMesh, params: &SdfParams) -> Result<([f64; 3], f64), SdfError> {
     let min = 2 + 2 * params.padding;
     if params.dim < min {
-        return Err(SdfError::DimTooSmall {
-            dim: params.dim,
-            padding: params.padding,
-            min,
-        });
+        return Err(SdfError::DimTooSmall { dim: params.dim, padding: params.padding, min });
     }
     if params.dim > MAX_DIM {
-        return Err(SdfError::DimTooLarge {
-            dim: params.dim,
-            max: MAX_DIM,
-        });
+        return Err(SdfError::DimTooLarge { dim: params.dim, max: MAX_DIM });
     }
     let bb = mesh.aabb().ok_or(SdfError::EmptyMesh)?;
     let ext = bb.extent();
@@ -190,21 +172,14 @@ fn validate(mesh: &TriMesh) -> Result<(), SdfError> {
     if mesh.faces.is_empty() {
         return Err(SdfError::EmptyMesh);
     }
-    if let Some(index) = mesh
-        .vertices
-        .iter()
-        .position(|v| !v.coords.iter().all(|c| c.is_finite()))
+    if let Some(index) = mesh.vertices.iter().position(|v| !v.coords.iter().all(|c| c.is_finite()))
     {
         return Err(SdfError::NonFiniteVertex { index });
     }
     let count = mesh.vertices.len();
     for (face, f) in mesh.faces.iter().enumerate() {
         if let Some(&vertex) = f.iter().find(|&&v| v as usize >= count) {
-            return Err(SdfError::BadFaceIndex {
-                face,
-                vertex,
-                count,
-            });
+            return Err(SdfError::BadFaceIndex { face, vertex, count });
         }
     }
     Ok(())
@@ -225,12 +200,7 @@ pub fn compute(mesh: &TriMesh, params: &SdfParams) -> Result<SdfGrid, SdfError> 
     let edges = boundary_edges(mesh, origin, h);
     let bvh = Bvh::from_vec(tris);
     let values = sign::signed_values(&field, dim, h, &cross, &bvh, &edges);
-    Ok(SdfGrid {
-        dim: params.dim,
-        origin,
-        voxel_size: h,
-        values,
-    })
+    Ok(SdfGrid { dim: params.dim, origin, voxel_size: h, values })
 }
 
 /// The mesh triangles in voxel coordinates `(p - origin) / h`.
@@ -239,13 +209,7 @@ fn voxel_triangles(mesh: &TriMesh, origin: [f64; 3], h: f64) -> Vec<[[f64; 3]; 3
     let vox: Vec<[f64; 3]> = mesh
         .vertices
         .iter()
-        .map(|v| {
-            [
-                (v.x - origin[0]) * inv,
-                (v.y - origin[1]) * inv,
-                (v.z - origin[2]) * inv,
-            ]
-        })
+        .map(|v| [(v.x - origin[0]) * inv, (v.y - origin[1]) * inv, (v.z - origin[2]) * inv])
         .collect();
     mesh.faces
         .iter()
@@ -260,11 +224,7 @@ fn boundary_edges(mesh: &TriMesh, origin: [f64; 3], h: f64) -> Vec<[[f64; 3]; 2]
     let key = |i: usize| {
         let v = mesh.vertices[i];
         // `+ 0.0` folds -0.0 into 0.0.
-        [
-            (v.x + 0.0).to_bits(),
-            (v.y + 0.0).to_bits(),
-            (v.z + 0.0).to_bits(),
-        ]
+        [(v.x + 0.0).to_bits(), (v.y + 0.0).to_bits(), (v.z + 0.0).to_bits()]
     };
     let mut order: Vec<u32> = (0..mesh.vertices.len() as u32).collect();
     order.sort_unstable_by_key(|&i| (key(i as usize), i));
@@ -291,11 +251,7 @@ fn boundary_edges(mesh: &TriMesh, origin: [f64; 3], h: f64) -> Vec<[[f64; 3]; 2]
     let inv = 1.0 / h;
     let vox = |i: u32| {
         let v = mesh.vertices[i as usize];
-        [
-            (v.x - origin[0]) * inv,
-            (v.y - origin[1]) * inv,
-            (v.z - origin[2]) * inv,
-        ]
+        [(v.x - origin[0]) * inv, (v.y - origin[1]) * inv, (v.z - origin[2]) * inv]
     };
     let mut out = Vec::new();
     let mut n = 0;
@@ -379,10 +335,8 @@ pub(crate) mod testmesh {
             }
             f = nf;
         }
-        let vertices = v
-            .iter()
-            .map(|p| Point3::new(c[0] + r * p.x, c[1] + r * p.y, c[2] + r * p.z))
-            .collect();
+        let vertices =
+            v.iter().map(|p| Point3::new(c[0] + r * p.x, c[1] + r * p.y, c[2] + r * p.z)).collect();
         TriMesh::new(vertices, f)
     }
 
@@ -430,12 +384,8 @@ pub(crate) mod testmesh {
         let mut faces = Vec::new();
         for s in 0..sections {
             let n = (s + 1) % sections;
-            let (b0, t0, b1, t1) = (
-                2 + 2 * s as u32,
-                3 + 2 * s as u32,
-                2 + 2 * n as u32,
-                3 + 2 * n as u32,
-            );
+            let (b0, t0, b1, t1) =
+                (2 + 2 * s as u32, 3 + 2 * s as u32, 2 + 2 * n as u32, 3 + 2 * n as u32);
             faces.push([b0, b1, t1]);
             faces.push([b0, t1, t0]);
             faces.push([0, b1, b0]);
@@ -523,10 +473,7 @@ mod tests {
     fn check_against_reference(mesh: &TriMesh, dim: u32) -> (f64, f64, f64) {
         let g = compute(mesh, &params(dim)).unwrap();
         let r = reference::reference_grid(mesh, &params(dim)).unwrap();
-        assert_eq!(
-            (g.dim, g.origin, g.voxel_size),
-            (r.dim, r.origin, r.voxel_size)
-        );
+        assert_eq!((g.dim, g.origin, g.voxel_size), (r.dim, r.origin, r.voxel_size));
         let (near, far, bad) = compare(&g, &r);
         assert!(near < 0.01, "near-surface error {near} voxels");
         assert!(far < 0.5, "far error {far} voxels");
@@ -593,10 +540,7 @@ mod tests {
         let tess = (big * (1.0 - (std::f64::consts::PI / 96.0).cos())
             + small * (1.0 - (std::f64::consts::PI / 48.0).cos()))
             / g.voxel_size;
-        assert!(
-            near < tess + 0.01,
-            "near-surface error {near} voxels (tessellation {tess})"
-        );
+        assert!(near < tess + 0.01, "near-surface error {near} voxels (tessellation {tess})");
         assert!(far < tess + 0.5, "far error {far} voxels");
     }
 
@@ -621,13 +565,8 @@ mod tests {
         let n = base.faces.len();
         // Holes: drop a few scattered faces.
         let mut holes = base.clone();
-        holes.faces = base
-            .faces
-            .iter()
-            .enumerate()
-            .filter(|(f, _)| f % 97 != 5)
-            .map(|(_, f)| *f)
-            .collect();
+        holes.faces =
+            base.faces.iter().enumerate().filter(|(f, _)| f % 97 != 5).map(|(_, f)| *f).collect();
         // Flips: reverse a few faces.
         let mut flips = base.clone();
         for f in (0..n).step_by(61) {
@@ -661,37 +600,18 @@ mod tests {
     fn deterministic_across_thread_counts() {
         let m = torus(0.035, 0.012, 64, 32);
         let run = |t: usize| {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(t)
-                .build()
-                .unwrap();
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(t).build().unwrap();
             pool.install(|| compute(&m, &params(40)).unwrap())
         };
         let (a, b) = (run(1), run(2));
-        assert!(
-            a.values
-                .iter()
-                .zip(&b.values)
-                .all(|(x, y)| x.to_bits() == y.to_bits())
-        );
+        assert!(a.values.iter().zip(&b.values).all(|(x, y)| x.to_bits() == y.to_bits()));
         let mut open = m.clone();
         open.faces.truncate(open.faces.len() - 40);
-        let pool1 = rayon::ThreadPoolBuilder::new()
-            .num_threads(1)
-            .build()
-            .unwrap();
-        let pool2 = rayon::ThreadPoolBuilder::new()
-            .num_threads(2)
-            .build()
-            .unwrap();
+        let pool1 = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+        let pool2 = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
         let a = pool1.install(|| compute(&open, &params(36)).unwrap());
         let b = pool2.install(|| compute(&open, &params(36)).unwrap());
-        assert!(
-            a.values
-                .iter()
-                .zip(&b.values)
-                .all(|(x, y)| x.to_bits() == y.to_bits())
-        );
+        assert!(a.values.iter().zip(&b.values).all(|(x, y)| x.to_bits() == y.to_bits()));
     }
 
     #[test]
@@ -712,33 +632,14 @@ mod tests {
     #[test]
     fn errors() {
         let m = icosphere(1, 0.05, [0.0; 3]);
+        assert_eq!(compute(&TriMesh::default(), &params(32)), Err(SdfError::EmptyMesh));
         assert_eq!(
-            compute(&TriMesh::default(), &params(32)),
-            Err(SdfError::EmptyMesh)
+            compute(&m, &SdfParams { dim: 11, padding: 5 }),
+            Err(SdfError::DimTooSmall { dim: 11, padding: 5, min: 12 })
         );
-        assert_eq!(
-            compute(
-                &m,
-                &SdfParams {
-                    dim: 11,
-                    padding: 5
-                }
-            ),
-            Err(SdfError::DimTooSmall {
-                dim: 11,
-                padding: 5,
-                min: 12
-            })
-        );
-        assert!(matches!(
-            compute(&m, &params(5000)),
-            Err(SdfError::DimTooLarge { .. })
-        ));
+        assert!(matches!(compute(&m, &params(5000)), Err(SdfError::DimTooLarge { .. })));
         let point = TriMesh::new(vec![Point3::origin(); 3], vec![[0, 1, 2]]);
-        assert_eq!(
-            compute(&point, &params(32)),
-            Err(SdfError::DegenerateBounds)
-        );
+        assert_eq!(compute(&point, &params(32)), Err(SdfError::DegenerateBounds));
         let mut bad = m.clone();
         bad.faces.push([0, 1, 9999]);
         assert!(matches!(
@@ -747,15 +648,8 @@ mod tests {
         ));
         let mut nan = m.clone();
         nan.vertices[3].x = f64::NAN;
-        assert_eq!(
-            compute(&nan, &params(32)),
-            Err(SdfError::NonFiniteVertex { index: 3 })
-        );
-        assert!(
-            SdfError::EmptyMesh
-                .to_string()
-                .starts_with("mesh has no faces")
-        );
+        assert_eq!(compute(&nan, &params(32)), Err(SdfError::NonFiniteVertex { index: 3 }));
+        assert!(SdfError::EmptyMesh.to_string().starts_with("mesh has no faces"));
     }
 
     #[test]

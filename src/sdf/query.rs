@@ -141,11 +141,7 @@ impl<'a, V: ?Sized + GridValues> SdfView<'a, V> {
     ) -> Result<Self, SdfError> {
         let expected = (dim as usize).pow(3);
         if dim < 2 || values.len() != expected {
-            return Err(SdfError::ValuesLength {
-                dim,
-                expected,
-                found: values.len(),
-            });
+            return Err(SdfError::ValuesLength { dim, expected, found: values.len() });
         }
         if !(voxel_size > 0.0 && voxel_size.is_finite()) {
             return Err(SdfError::BadVoxelSize(voxel_size));
@@ -153,12 +149,7 @@ impl<'a, V: ?Sized + GridValues> SdfView<'a, V> {
         if !origin.iter().all(|c| c.is_finite()) {
             return Err(SdfError::BadOrigin(origin));
         }
-        Ok(SdfView {
-            dim,
-            origin,
-            voxel_size,
-            values,
-        })
+        Ok(SdfView { dim, origin, voxel_size, values })
     }
 
     pub fn dim(&self) -> u32 {
@@ -311,14 +302,7 @@ impl<'a, V: ?Sized + GridValues> SdfView<'a, V> {
         let d = dir / len;
         let h = self.voxel_size;
         // Only the grid box (plus a voxel) can hold a crossing of a positive-border grid.
-        let (mut lo, mut hi) = (
-            0.0,
-            if t_max.is_finite() {
-                t_max
-            } else {
-                Real::INFINITY
-            },
-        );
+        let (mut lo, mut hi) = (0.0, if t_max.is_finite() { t_max } else { Real::INFINITY });
         for a in 0..3 {
             let b0 = self.origin[a] - h;
             let b1 = self.origin[a] + h * self.dim as Real;
@@ -424,20 +408,13 @@ mod tests {
             for j in 0..d {
                 for k in 0..d {
                     let p = [i, j, k].map(|v| v as f64 * h);
-                    let q: f64 = (0..3)
-                        .map(|a| (origin[a] + p[a] - c[a]).powi(2))
-                        .sum::<f64>()
-                        .sqrt();
+                    let q: f64 =
+                        (0..3).map(|a| (origin[a] + p[a] - c[a]).powi(2)).sum::<f64>().sqrt();
                     values.push((q - r) as f32);
                 }
             }
         }
-        SdfGrid {
-            dim,
-            origin,
-            voxel_size: h,
-            values,
-        }
+        SdfGrid { dim, origin, voxel_size: h, values }
     }
 
     #[test]
@@ -462,11 +439,7 @@ mod tests {
             // The interpolant's gradient turns within a cell by up to about h / rho radians.
             let rho = (p - cp).norm();
             worst_angle = worst_angle.max(ang / (h / rho));
-            assert!(
-                (grad.norm() - 1.0).abs() < 0.05,
-                "gradient norm {}",
-                grad.norm()
-            );
+            assert!((grad.norm() - 1.0).abs() < 0.05, "gradient norm {}", grad.norm());
         }
         assert!(worst_angle < 0.9, "worst angle {worst_angle} h / rho");
         // Gradient matches finite differences of the value inside a cell.
@@ -477,11 +450,7 @@ mod tests {
             (v.value(&(p + Vector3::y() * e)) - v.value(&(p - Vector3::y() * e))) / (2.0 * e),
             (v.value(&(p + Vector3::z() * e)) - v.value(&(p - Vector3::z() * e))) / (2.0 * e),
         );
-        assert!(
-            (fd - v.gradient(&p)).norm() < 1e-5,
-            "{fd} vs {}",
-            v.gradient(&p)
-        );
+        assert!((fd - v.gradient(&p)).norm() < 1e-5, "{fd} vs {}", v.gradient(&p));
     }
 
     #[test]
@@ -498,16 +467,10 @@ mod tests {
             // From outside the grid towards a point inside the sphere, off-centre.
             let target = cp + Vector3::new((s * 0.3).cos(), (s * 0.5).sin(), 0.2) * 0.01;
             let start = target - dir * 0.3;
-            let (t, q) = v
-                .find_zero_crossing(&start, &dir, 1.0)
-                .expect("ray hits the sphere");
+            let (t, q) = v.find_zero_crossing(&start, &dir, 1.0).expect("ray hits the sphere");
             assert!((start + dir * t - q).norm() < 1e-12);
             let radial = (q - cp).norm() - r;
-            assert!(
-                radial.abs() < 0.01 * h,
-                "contact off the sphere by {} voxels",
-                radial / h
-            );
+            assert!(radial.abs() < 0.01 * h, "contact off the sphere by {} voxels", radial / h);
             assert!(v.value(&q).abs() < 1e-4 * h);
             // The entering crossing, not the exit.
             assert!((q - start).norm() < (target - start).norm());
@@ -518,19 +481,12 @@ mod tests {
         let miss = v.find_zero_crossing(&Point3::new(0.0, 0.3, 0.0), &Vector3::x(), 1.0);
         assert!(miss.is_none());
         // Too short a ray.
-        assert!(
-            v.find_zero_crossing(&Point3::new(-0.2, 0.0, 0.0), &Vector3::x(), 0.1)
-                .is_none()
-        );
+        assert!(v.find_zero_crossing(&Point3::new(-0.2, 0.0, 0.0), &Vector3::x(), 0.1).is_none());
         // Degenerate input never panics.
         assert!(v.find_zero_crossing(&cp, &Vector3::zeros(), 1.0).is_none());
+        assert!(v.find_zero_crossing(&cp, &Vector3::new(f64::NAN, 0.0, 0.0), 1.0).is_none());
         assert!(
-            v.find_zero_crossing(&cp, &Vector3::new(f64::NAN, 0.0, 0.0), 1.0)
-                .is_none()
-        );
-        assert!(
-            v.find_zero_crossing(&Point3::new(f64::NAN, 0.0, 0.0), &Vector3::x(), 1.0)
-                .is_none()
+            v.find_zero_crossing(&Point3::new(f64::NAN, 0.0, 0.0), &Vector3::x(), 1.0).is_none()
         );
         assert!(v.find_zero_crossing(&cp, &Vector3::x(), f64::NAN).is_none());
     }
@@ -595,14 +551,7 @@ mod tests {
     #[test]
     fn mesh_grid_is_zero_on_the_surface() {
         let m = testmesh::icosphere(4, 0.045, [0.0; 3]);
-        let g = compute(
-            &m,
-            &SdfParams {
-                dim: 64,
-                padding: 5,
-            },
-        )
-        .unwrap();
+        let g = compute(&m, &SdfParams { dim: 64, padding: 5 }).unwrap();
         let v = g.view();
         let h = g.voxel_size;
         for p in m.vertices.iter().step_by(7) {
@@ -612,9 +561,7 @@ mod tests {
         for s in 0..100 {
             let s = s as f64;
             let dir = Vector3::new((s * 0.9).sin(), (s * 0.41).cos(), (s * 1.7).sin()).normalize();
-            let (_, q) = v
-                .find_zero_crossing(&(Point3::origin() - dir * 0.2), &dir, 1.0)
-                .unwrap();
+            let (_, q) = v.find_zero_crossing(&(Point3::origin() - dir * 0.2), &dir, 1.0).unwrap();
             assert!(((q.coords.norm() - 0.045) / h).abs() < 0.05);
         }
     }

@@ -61,12 +61,7 @@ pub fn reference_grid(mesh: &TriMesh, params: &SdfParams) -> Result<SdfGrid, Sdf
             signed_distance(mesh, &p) as f32
         })
         .collect();
-    Ok(SdfGrid {
-        dim: params.dim,
-        origin,
-        voxel_size: h,
-        values,
-    })
+    Ok(SdfGrid { dim: params.dim, origin, voxel_size: h, values })
 }
 
 #[cfg(test)]
@@ -89,14 +84,7 @@ mod tests {
     #[test]
     fn reference_grid_frame_and_errors() {
         let m = testmesh::subdivided_box([0.0; 3], [0.1, 0.05, 0.02], 1);
-        let g = reference_grid(
-            &m,
-            &SdfParams {
-                dim: 16,
-                padding: 5,
-            },
-        )
-        .unwrap();
+        let g = reference_grid(&m, &SdfParams { dim: 16, padding: 5 }).unwrap();
         assert!((g.voxel_size - 0.1 / 5.0).abs() < 1e-15);
         assert!(g.at(0, 0, 0) > 0.0);
         assert!(matches!(

@@ -60,11 +60,7 @@ impl SlabCrossings {
 /// answer because the evaluation order depends only on the two endpoints.
 #[inline]
 fn orient(u: [i64; 2], v: [i64; 2], p: [i64; 2]) -> (i32, f64) {
-    let (a, b, flip) = if (u[0], u[1]) <= (v[0], v[1]) {
-        (u, v, 1)
-    } else {
-        (v, u, -1)
-    };
+    let (a, b, flip) = if (u[0], u[1]) <= (v[0], v[1]) { (u, v, 1) } else { (v, u, -1) };
     let e = (b[0] - a[0]) as i128 * (p[1] - a[1]) as i128
         - (b[1] - a[1]) as i128 * (p[0] - a[0]) as i128;
     let s = if e != 0 {
@@ -84,10 +80,8 @@ fn fix(v: f64) -> i64 {
 
 /// Scan-converts every triangle onto the columns.
 pub(crate) fn crossings(tris: &[[[f64; 3]; 3]], dim: usize, bins: &SlabBins) -> Vec<SlabCrossings> {
-    let fixed: Vec<[[i64; 2]; 3]> = tris
-        .iter()
-        .map(|t| [0, 1, 2].map(|c| [fix(t[c][0]), fix(t[c][1])]))
-        .collect();
+    let fixed: Vec<[[i64; 2]; 3]> =
+        tris.iter().map(|t| [0, 1, 2].map(|c| [fix(t[c][0]), fix(t[c][1])])).collect();
     (0..dim)
         .into_par_iter()
         .map(|i| {
@@ -217,20 +211,13 @@ impl Ctx<'_> {
         }
         let za = u[2] + t0 * (v[2] - u[2]);
         let zb = u[2] + t1 * (v[2] - u[2]);
-        (
-            za.min(zb) <= hi[2] as f64 + MARGIN,
-            za.max(zb) >= lo[2] as f64 - MARGIN,
-        )
+        (za.min(zb) <= hi[2] as f64 + MARGIN, za.max(zb) >= lo[2] as f64 - MARGIN)
     }
 
     /// The cells a block owns along one axis: `[lo, hi)`, or `[lo, hi]` on the last plane.
     #[inline]
     fn owned(&self, lo: usize, hi: usize) -> std::ops::Range<usize> {
-        if hi == self.dim - 1 {
-            lo..hi + 1
-        } else {
-            lo..hi
-        }
+        if hi == self.dim - 1 { lo..hi + 1 } else { lo..hi }
     }
 
     #[inline]
@@ -372,11 +359,7 @@ impl Ctx<'_> {
                         below += s[next] as i32;
                         next += 1;
                     }
-                    let c = if mode == Mode::Up {
-                        below
-                    } else {
-                        below - total
-                    };
+                    let c = if mode == Mode::Up { below } else { below - total };
                     let fz = (k - lo[2]) as f64 * inv[2];
                     let est = c as f64 + r0 + (r1 - r0) * fz;
                     let inside = if (est - 0.5).abs() < DELTA {
@@ -406,14 +389,7 @@ pub(crate) fn signed_values(
         lat.push(dim - 1);
     }
     let nl = lat.len();
-    let ctx = Ctx {
-        dim,
-        h,
-        cross,
-        bvh,
-        edges,
-        field,
-    };
+    let ctx = Ctx { dim, h, cross, bvh, edges, field };
     let corner_w: Vec<f64> = (0..nl * nl * nl)
         .into_par_iter()
         .map(|n| ctx.exact(lat[n / (nl * nl)], lat[(n / nl) % nl], lat[n % nl]))

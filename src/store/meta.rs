@@ -18,27 +18,42 @@ pub const CREATED_BY_KEY: &str = "created_by";
 /// The writing tool's version string.
 pub const TOOL_VERSION: &str = env!("CARGO_PKG_VERSION");
 
-pub fn read_u32(t: &impl ReadableTable<&'static str, &'static [u8]>, key: &str) -> Result<Option<u32>, StoreError> {
+pub fn read_u32(
+    t: &impl ReadableTable<&'static str, &'static [u8]>,
+    key: &str,
+) -> Result<Option<u32>, StoreError> {
     match t.get(key)? {
         None => Ok(None),
         Some(v) => {
-            let b: [u8; 4] = v.value().try_into().map_err(|_| StoreError::corrupt("meta", key, "expected 4 bytes"))?;
+            let b: [u8; 4] = v
+                .value()
+                .try_into()
+                .map_err(|_| StoreError::corrupt("meta", key, "expected 4 bytes"))?;
             Ok(Some(u32::from_le_bytes(b)))
         }
     }
 }
 
-pub fn read_u64(t: &impl ReadableTable<&'static str, &'static [u8]>, key: &str) -> Result<Option<u64>, StoreError> {
+pub fn read_u64(
+    t: &impl ReadableTable<&'static str, &'static [u8]>,
+    key: &str,
+) -> Result<Option<u64>, StoreError> {
     match t.get(key)? {
         None => Ok(None),
         Some(v) => {
-            let b: [u8; 8] = v.value().try_into().map_err(|_| StoreError::corrupt("meta", key, "expected 8 bytes"))?;
+            let b: [u8; 8] = v
+                .value()
+                .try_into()
+                .map_err(|_| StoreError::corrupt("meta", key, "expected 8 bytes"))?;
             Ok(Some(u64::from_le_bytes(b)))
         }
     }
 }
 
-pub fn read_string(t: &impl ReadableTable<&'static str, &'static [u8]>, key: &str) -> Result<Option<String>, StoreError> {
+pub fn read_string(
+    t: &impl ReadableTable<&'static str, &'static [u8]>,
+    key: &str,
+) -> Result<Option<String>, StoreError> {
     match t.get(key)? {
         None => Ok(None),
         Some(v) => String::from_utf8(v.value().to_vec())
@@ -47,17 +62,29 @@ pub fn read_string(t: &impl ReadableTable<&'static str, &'static [u8]>, key: &st
     }
 }
 
-pub fn write_u32(t: &mut Table<&'static str, &'static [u8]>, key: &str, v: u32) -> Result<(), StoreError> {
+pub fn write_u32(
+    t: &mut Table<&'static str, &'static [u8]>,
+    key: &str,
+    v: u32,
+) -> Result<(), StoreError> {
     t.insert(key, v.to_le_bytes().as_slice())?;
     Ok(())
 }
 
-pub fn write_u64(t: &mut Table<&'static str, &'static [u8]>, key: &str, v: u64) -> Result<(), StoreError> {
+pub fn write_u64(
+    t: &mut Table<&'static str, &'static [u8]>,
+    key: &str,
+    v: u64,
+) -> Result<(), StoreError> {
     t.insert(key, v.to_le_bytes().as_slice())?;
     Ok(())
 }
 
-pub fn write_str(t: &mut Table<&'static str, &'static [u8]>, key: &str, v: &str) -> Result<(), StoreError> {
+pub fn write_str(
+    t: &mut Table<&'static str, &'static [u8]>,
+    key: &str,
+    v: &str,
+) -> Result<(), StoreError> {
     t.insert(key, v.as_bytes())?;
     Ok(())
 }

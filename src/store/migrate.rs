@@ -34,15 +34,24 @@ pub fn migrate(path: &Path) -> Result<Outcome, StoreError> {
         return Ok(Outcome::AlreadyCurrent { version: start });
     }
     if start > SCHEMA_VERSION {
-        return Err(StoreError::TooNew { path: path.into(), found: start, current: SCHEMA_VERSION });
+        return Err(StoreError::TooNew {
+            path: path.into(),
+            found: start,
+            current: SCHEMA_VERSION,
+        });
     }
     if start < OLDEST_MIGRATABLE {
-        return Err(StoreError::TooOld { path: path.into(), found: start, oldest: OLDEST_MIGRATABLE });
+        return Err(StoreError::TooOld {
+            path: path.into(),
+            found: start,
+            oldest: OLDEST_MIGRATABLE,
+        });
     }
     let mut version = start;
     while version < SCHEMA_VERSION {
-        let step = STEPS.iter().find(|s| s.from == version).ok_or_else(|| {
-            StoreError::Damaged { path: path.into(), detail: format!("no migration step registered from version {version}") }
+        let step = STEPS.iter().find(|s| s.from == version).ok_or_else(|| StoreError::Damaged {
+            path: path.into(),
+            detail: format!("no migration step registered from version {version}"),
         })?;
         let txn = store.raw_write()?;
         (step.run)(&txn)?;

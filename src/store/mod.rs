@@ -38,17 +38,25 @@ pub enum StoreError {
     Missing { path: PathBuf },
     #[error("{path} already exists: remove it or choose another --db path")]
     AlreadyExists { path: PathBuf },
-    #[error("database {path} is busy: another dexnet process is writing it; try again when it finishes")]
+    #[error(
+        "database {path} is busy: another dexnet process is writing it; try again when it finishes"
+    )]
     Busy { path: PathBuf },
     #[error("{path} is not a dexnet database ({detail})")]
     NotADatabase { path: PathBuf, detail: String },
     #[error("database {path} is damaged ({detail}); run `dexnet check` for details")]
     Damaged { path: PathBuf, detail: String },
-    #[error("database {path} has schema version {found}, this dexnet uses {current}: run `dexnet migrate` to upgrade it")]
+    #[error(
+        "database {path} has schema version {found}, this dexnet uses {current}: run `dexnet migrate` to upgrade it"
+    )]
     UpgradeRequired { path: PathBuf, found: u32, current: u32 },
-    #[error("database {path} has schema version {found}, older than this dexnet can migrate (oldest {oldest}): run `dexnet migrate` with an older dexnet release first")]
+    #[error(
+        "database {path} has schema version {found}, older than this dexnet can migrate (oldest {oldest}): run `dexnet migrate` with an older dexnet release first"
+    )]
     TooOld { path: PathBuf, found: u32, oldest: u32 },
-    #[error("database {path} has schema version {found}, newer than this dexnet understands ({current}): use a newer dexnet")]
+    #[error(
+        "database {path} has schema version {found}, newer than this dexnet understands ({current}): use a newer dexnet"
+    )]
     TooNew { path: PathBuf, found: u32, current: u32 },
     #[error("record {key:?} in table {table} is corrupt: {reason}")]
     Corrupt { table: &'static str, key: String, reason: String },
@@ -143,7 +151,11 @@ impl Store {
             return Err(StoreError::AlreadyExists { path: path.to_path_buf() });
         }
         let db = builder().create(path).map_err(|e| map_open_error(path, e))?;
-        let store = Store { handle: Handle::Rw(db), path: path.to_path_buf(), last_durable: std::sync::Mutex::new(std::time::Instant::now()) };
+        let store = Store {
+            handle: Handle::Rw(db),
+            path: path.to_path_buf(),
+            last_durable: std::sync::Mutex::new(std::time::Instant::now()),
+        };
         let txn = store.rw()?.begin_write()?;
         {
             let mut m = txn.open_table(tables::META)?;
@@ -168,10 +180,14 @@ impl Store {
         let found = store.read()?.meta()?.schema_version;
         match found {
             v if v == SCHEMA_VERSION => Ok(store),
-            v if v > SCHEMA_VERSION => Err(StoreError::TooNew { path: path.into(), found: v, current: SCHEMA_VERSION }),
-            v if v >= OLDEST_MIGRATABLE => {
-                Err(StoreError::UpgradeRequired { path: path.into(), found: v, current: SCHEMA_VERSION })
+            v if v > SCHEMA_VERSION => {
+                Err(StoreError::TooNew { path: path.into(), found: v, current: SCHEMA_VERSION })
             }
+            v if v >= OLDEST_MIGRATABLE => Err(StoreError::UpgradeRequired {
+                path: path.into(),
+                found: v,
+                current: SCHEMA_VERSION,
+            }),
             v => Err(StoreError::TooOld { path: path.into(), found: v, oldest: OLDEST_MIGRATABLE }),
         }
     }
@@ -181,9 +197,13 @@ impl Store {
         // Redb trusts the file on a plain open and can panic on a damaged one (its docs say so;
         // a full integrity check on every open would read the whole file). A panic here can only
         // come from the file's bytes, so it is reported as damage.
-        match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| Self::open_unchecked(path, access))) {
+        match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            Self::open_unchecked(path, access)
+        })) {
             Ok(r) => r,
-            Err(panic) => Err(StoreError::Damaged { path: path.into(), detail: panic_message(&*panic) }),
+            Err(panic) => {
+                Err(StoreError::Damaged { path: path.into(), detail: panic_message(&*panic) })
+            }
         }
     }
 
@@ -192,15 +212,23 @@ impl Store {
             return Err(StoreError::Missing { path: path.to_path_buf() });
         }
         if path.is_dir() {
-            return Err(StoreError::NotADatabase { path: path.into(), detail: "it is a directory".into() });
+            return Err(StoreError::NotADatabase {
+                path: path.into(),
+                detail: "it is a directory".into(),
+            });
         }
         let handle = match access {
-            Access::Write => Handle::Rw(checked_builder(path).open(path).map_err(|e| map_open_error(path, e))?),
+            Access::Write => {
+                Handle::Rw(checked_builder(path).open(path).map_err(|e| map_open_error(path, e))?)
+            }
             Access::Read => match checked_builder(path).open_read_only(path) {
                 Ok(db) => Handle::Ro(db),
                 // A file left by a killed writer needs the repair a writable open performs.
-                Err(redb::DatabaseError::RepairAborted) | Err(redb::DatabaseError::Storage(redb::StorageError::Corrupted(_))) => {
-                    Handle::Rw(checked_builder(path).open(path).map_err(|e| map_open_error(path, e))?)
+                Err(redb::DatabaseError::RepairAborted)
+                | Err(redb::DatabaseError::Storage(redb::StorageError::Corrupted(_))) => {
+                    Handle::Rw(
+                        checked_builder(path).open(path).map_err(|e| map_open_error(path, e))?,
+                    )
                 }
                 Err(e) => return Err(map_open_error(path, e)),
             },
@@ -209,13 +237,20 @@ impl Store {
     }
 
     fn from_handle(path: &Path, handle: Handle) -> Result<Store, StoreError> {
-        let store = Store { handle, path: path.to_path_buf(), last_durable: std::sync::Mutex::new(std::time::Instant::now()) };
+        let store = Store {
+            handle,
+            path: path.to_path_buf(),
+            last_durable: std::sync::Mutex::new(std::time::Instant::now()),
+        };
         // A redb file without our meta table is some other program's database.
         let txn = store.begin_read()?;
         match txn.open_table(tables::META) {
             Ok(_) => {}
             Err(redb::TableError::TableDoesNotExist(_)) => {
-                return Err(StoreError::NotADatabase { path: path.into(), detail: "no dexnet metadata".into() });
+                return Err(StoreError::NotADatabase {
+                    path: path.into(),
+                    detail: "no dexnet metadata".into(),
+                });
             }
             Err(e) => return Err(StoreError::Damaged { path: path.into(), detail: e.to_string() }),
         }
@@ -227,7 +262,9 @@ impl Store {
     pub fn open_verified(path: &Path) -> Result<Store, StoreError> {
         match std::panic::catch_unwind(|| Self::open_verified_unchecked(path)) {
             Ok(r) => r,
-            Err(panic) => Err(StoreError::Damaged { path: path.into(), detail: panic_message(&*panic) }),
+            Err(panic) => {
+                Err(StoreError::Damaged { path: path.into(), detail: panic_message(&*panic) })
+            }
         }
     }
 
@@ -239,7 +276,9 @@ impl Store {
         b.set_check_integrity_on_open(true);
         let handle = match b.open_read_only(path) {
             Ok(db) => Handle::Ro(db),
-            Err(redb::DatabaseError::RepairAborted) => Handle::Rw(b.open(path).map_err(|e| map_open_error(path, e))?),
+            Err(redb::DatabaseError::RepairAborted) => {
+                Handle::Rw(b.open(path).map_err(|e| map_open_error(path, e))?)
+            }
             Err(redb::DatabaseError::Storage(redb::StorageError::Corrupted(c))) => {
                 return Err(StoreError::Damaged { path: path.into(), detail: c.to_string() });
             }
@@ -276,7 +315,8 @@ impl Store {
     /// A write transaction; its commit advances the generation.
     pub fn write(&self) -> Result<WriteTx<'_>, StoreError> {
         let mut txn = self.rw()?.begin_write()?;
-        let durable = self.last_durable.lock().map(|t| t.elapsed() >= DURABLE_INTERVAL).unwrap_or(true);
+        let durable =
+            self.last_durable.lock().map(|t| t.elapsed() >= DURABLE_INTERVAL).unwrap_or(true);
         if !durable {
             // Exclusive-writer mode always accepts a non-durable commit.
             let _ = txn.set_durability(redb::Durability::None);
@@ -320,17 +360,22 @@ fn map_open_error(path: &Path, e: redb::DatabaseError) -> StoreError {
         redb::DatabaseError::DatabaseAlreadyOpen | redb::DatabaseError::LockProtocolMismatch => {
             StoreError::Busy { path: path.into() }
         }
-        redb::DatabaseError::UpgradeRequired(v) => {
-            StoreError::NotADatabase { path: path.into(), detail: format!("redb file format {v} is too old") }
-        }
-        redb::DatabaseError::Storage(redb::StorageError::Io(io)) if io.kind() == std::io::ErrorKind::PermissionDenied => {
+        redb::DatabaseError::UpgradeRequired(v) => StoreError::NotADatabase {
+            path: path.into(),
+            detail: format!("redb file format {v} is too old"),
+        },
+        redb::DatabaseError::Storage(redb::StorageError::Io(io))
+            if io.kind() == std::io::ErrorKind::PermissionDenied =>
+        {
             StoreError::Damaged { path: path.into(), detail: format!("cannot open it: {io}") }
         }
         // Redb reports a foreign file as a corrupted header; anything else is a damaged database.
         redb::DatabaseError::Storage(s) if s.to_string().contains("magic") => {
             StoreError::NotADatabase { path: path.into(), detail: "it has no redb header".into() }
         }
-        redb::DatabaseError::Storage(s) => StoreError::Damaged { path: path.into(), detail: s.to_string() },
+        redb::DatabaseError::Storage(s) => {
+            StoreError::Damaged { path: path.into(), detail: s.to_string() }
+        }
         other => StoreError::Damaged { path: path.into(), detail: other.to_string() },
     }
 }
@@ -433,7 +478,9 @@ impl ReadTx {
     }
 
     /// Every object key, with its record's validation result (for `check`).
-    pub fn objects_checked(&self) -> Result<Vec<(String, Result<v1::ObjectRecord, StoreError>)>, StoreError> {
+    pub fn objects_checked(
+        &self,
+    ) -> Result<Vec<(String, Result<v1::ObjectRecord, StoreError>)>, StoreError> {
         let t = self.txn.open_table(tables::OBJECTS)?;
         let mut out = Vec::new();
         for item in t.iter()? {
@@ -476,15 +523,17 @@ impl ReadTx {
         // copy of every grasp (`ls` asks this for every object).
         if let Some(t) = open_optional(&self.txn, tables::GRASPS)? {
             if let Some(v) = t.get(key)? {
-                let set: &v1::ArchivedGraspSetRecord =
-                    records::access(v.value()).map_err(|e| StoreError::corrupt("grasps", key, e))?;
+                let set: &v1::ArchivedGraspSetRecord = records::access(v.value())
+                    .map_err(|e| StoreError::corrupt("grasps", key, e))?;
                 out.push("grasps");
                 if set.quality.is_some() {
                     out.push("quality");
                 }
             }
         }
-        if open_optional(&self.txn, tables::FEATURES)?.is_some_and(|t| t.get(key).ok().flatten().is_some()) {
+        if open_optional(&self.txn, tables::FEATURES)?
+            .is_some_and(|t| t.get(key).ok().flatten().is_some())
+        {
             out.push("features");
         }
         if let Some(e) = self.embedding(key)? {
@@ -529,11 +578,15 @@ impl ReadTx {
     pub fn embedding(&self, key: &str) -> Result<Option<v1::EmbeddingRecord>, StoreError> {
         let Some(t) = open_optional(&self.txn, tables::EMBEDDINGS)? else { return Ok(None) };
         let Some(v) = t.get(key)? else { return Ok(None) };
-        records::from_bytes(v.value()).map(Some).map_err(|e| StoreError::corrupt("embeddings", key, e))
+        records::from_bytes(v.value())
+            .map(Some)
+            .map_err(|e| StoreError::corrupt("embeddings", key, e))
     }
 
     /// Every embedding record, in key order, each validated on its own.
-    pub fn embeddings(&self) -> Result<Vec<(String, Result<v1::EmbeddingRecord, StoreError>)>, StoreError> {
+    pub fn embeddings(
+        &self,
+    ) -> Result<Vec<(String, Result<v1::EmbeddingRecord, StoreError>)>, StoreError> {
         match open_optional(&self.txn, tables::EMBEDDINGS)? {
             Some(t) => embeddings_in(&t),
             None => Ok(Vec::new()),
@@ -544,7 +597,9 @@ impl ReadTx {
     pub fn similarity(&self) -> Result<Option<v1::SimilarityIndexRecord>, StoreError> {
         let Some(t) = open_optional(&self.txn, tables::SIMILARITY)? else { return Ok(None) };
         let Some(v) = t.get(tables::SIMILARITY_KEY)? else { return Ok(None) };
-        records::from_bytes(v.value()).map(Some).map_err(|e| StoreError::corrupt("similarity", tables::SIMILARITY_KEY, e))
+        records::from_bytes(v.value())
+            .map(Some)
+            .map_err(|e| StoreError::corrupt("similarity", tables::SIMILARITY_KEY, e))
     }
 
     /// A stored CNN model file, by id.
@@ -621,7 +676,10 @@ impl ReadTx {
         let mut out = Vec::new();
         for item in t.iter()? {
             let (k, v) = item?;
-            out.push(records::from_bytes(v.value()).map_err(|e| StoreError::corrupt("releases", k.value(), e))?);
+            out.push(
+                records::from_bytes(v.value())
+                    .map_err(|e| StoreError::corrupt("releases", k.value(), e))?,
+            );
         }
         Ok(out)
     }
@@ -630,14 +688,18 @@ impl ReadTx {
     pub fn release(&self, name: &str) -> Result<Option<v1::ReleaseRecord>, StoreError> {
         let Some(t) = open_optional(&self.txn, tables::RELEASES)? else { return Ok(None) };
         let Some(v) = t.get(name)? else { return Ok(None) };
-        records::from_bytes(v.value()).map(Some).map_err(|e| StoreError::corrupt("releases", name, e))
+        records::from_bytes(v.value())
+            .map(Some)
+            .map_err(|e| StoreError::corrupt("releases", name, e))
     }
 
     /// The bytes of one blob, checked against the hash they are stored under.
     pub fn blob(&self, hash: &[u8; 32]) -> Result<Vec<u8>, StoreError> {
         let hex = blake3::Hash::from(*hash).to_hex().to_string();
-        let t = open_optional(&self.txn, tables::BLOBS)?.ok_or_else(|| StoreError::corrupt("blobs", &hex, "missing"))?;
-        let v = t.get(hash.as_slice())?.ok_or_else(|| StoreError::corrupt("blobs", &hex, "missing"))?;
+        let t = open_optional(&self.txn, tables::BLOBS)?
+            .ok_or_else(|| StoreError::corrupt("blobs", &hex, "missing"))?;
+        let v =
+            t.get(hash.as_slice())?.ok_or_else(|| StoreError::corrupt("blobs", &hex, "missing"))?;
         let bytes = v.value().to_vec();
         if blake3::hash(&bytes).as_bytes() != hash {
             return Err(StoreError::corrupt("blobs", &hex, "its bytes do not match their hash"));
@@ -664,7 +726,9 @@ impl ReadTx {
     }
 }
 
-fn keys_of<V: redb::Value + 'static>(t: Option<redb::ReadOnlyTable<&'static str, V>>) -> Result<Vec<String>, StoreError> {
+fn keys_of<V: redb::Value + 'static>(
+    t: Option<redb::ReadOnlyTable<&'static str, V>>,
+) -> Result<Vec<String>, StoreError> {
     let mut out = Vec::new();
     if let Some(t) = t {
         for item in t.iter()? {
@@ -678,21 +742,27 @@ fn keys_of<V: redb::Value + 'static>(t: Option<redb::ReadOnlyTable<&'static str,
 fn embeddings_in(
     t: &impl ReadableTable<&'static str, tables::Rec<tables::EmbeddingV1>>,
 ) -> Result<Vec<(String, Result<v1::EmbeddingRecord, StoreError>)>, StoreError> {
-        let mut out = Vec::new();
-        for item in t.iter()? {
-            let (k, v) = item?;
-            let key = k.value().to_string();
-            let rec = records::from_bytes(v.value()).map_err(|e| StoreError::corrupt("embeddings", &key, e));
-            out.push((key, rec));
-        }
-        Ok(out)
+    let mut out = Vec::new();
+    for item in t.iter()? {
+        let (k, v) = item?;
+        let key = k.value().to_string();
+        let rec =
+            records::from_bytes(v.value()).map_err(|e| StoreError::corrupt("embeddings", &key, e));
+        out.push((key, rec));
+    }
+    Ok(out)
 }
 
 fn decode_features(key: &str, bytes: &[u8]) -> Result<v1::FeatureSetRecord, StoreError> {
-    let rec: v1::FeatureSetRecord = records::from_bytes(bytes).map_err(|e| StoreError::corrupt("features", key, e))?;
+    let rec: v1::FeatureSetRecord =
+        records::from_bytes(bytes).map_err(|e| StoreError::corrupt("features", key, e))?;
     let n = rec.valid.len();
     if (rec.len as usize).checked_mul(n) != Some(rec.values.len()) {
-        return Err(StoreError::corrupt("features", key, format!("{} values for {n} grasps of {} each", rec.values.len(), rec.len)));
+        return Err(StoreError::corrupt(
+            "features",
+            key,
+            format!("{} values for {n} grasps of {} each", rec.values.len(), rec.len),
+        ));
     }
     Ok(rec)
 }
@@ -761,7 +831,8 @@ pub struct SdfGuard<'t> {
 impl SdfGuard<'_> {
     /// The validated archived record, read in place without copying the grid.
     pub fn record(&self) -> Result<&v1::ArchivedSdfRecord, StoreError> {
-        v1::ArchivedSdfRecord::access(self.guard.value()).map_err(|e| StoreError::corrupt("sdf", &self.key, e))
+        v1::ArchivedSdfRecord::access(self.guard.value())
+            .map_err(|e| StoreError::corrupt("sdf", &self.key, e))
     }
 
     pub fn len_bytes(&self) -> usize {
@@ -770,9 +841,14 @@ impl SdfGuard<'_> {
 }
 
 fn decode_object(key: &str, bytes: &[u8]) -> Result<v1::ObjectRecord, StoreError> {
-    let rec: v1::ObjectRecord = records::from_bytes(bytes).map_err(|e: RecordError| StoreError::corrupt("objects", key, e))?;
+    let rec: v1::ObjectRecord = records::from_bytes(bytes)
+        .map_err(|e: RecordError| StoreError::corrupt("objects", key, e))?;
     if rec.key != key {
-        return Err(StoreError::corrupt("objects", key, format!("record names another key {:?}", rec.key)));
+        return Err(StoreError::corrupt(
+            "objects",
+            key,
+            format!("record names another key {:?}", rec.key),
+        ));
     }
     Ok(rec)
 }
@@ -812,7 +888,11 @@ impl WriteTx<'_> {
 
     /// [`Self::put_object`] with the mesh already encoded by [`v1::MeshRecord::encode`], so
     /// callers can compress in parallel outside the transaction.
-    pub fn put_object_encoded(&mut self, rec: &v1::ObjectRecord, mesh_bytes: &[u8]) -> Result<(), StoreError> {
+    pub fn put_object_encoded(
+        &mut self,
+        rec: &v1::ObjectRecord,
+        mesh_bytes: &[u8],
+    ) -> Result<(), StoreError> {
         self.remove_object(&rec.key)?;
         let bytes = records::to_bytes(rec);
         self.txn.open_table(tables::OBJECTS)?.insert(rec.key.as_str(), bytes.as_slice())?;
@@ -883,7 +963,13 @@ impl WriteTx<'_> {
                 grasps: b.grasps.as_deref().map(&mut put).transpose()?,
                 sdf: if with_sdf { b.sdf.as_deref().map(&mut put).transpose()? } else { None },
             };
-            for part in [e.key.as_bytes(), &e.object, &e.mesh, e.grasps.as_ref().map_or(&[][..], |h| &h[..]), e.sdf.as_ref().map_or(&[][..], |h| &h[..])] {
+            for part in [
+                e.key.as_bytes(),
+                &e.object,
+                &e.mesh,
+                e.grasps.as_ref().map_or(&[][..], |h| &h[..]),
+                e.sdf.as_ref().map_or(&[][..], |h| &h[..]),
+            ] {
                 digest.update(&(part.len() as u64).to_le_bytes());
                 digest.update(part);
             }
@@ -918,21 +1004,31 @@ impl WriteTx<'_> {
     }
 
     /// Stores an object's grasp features, replacing any older ones.
-    pub fn put_features(&mut self, key: &str, rec: &v1::FeatureSetRecord) -> Result<(), StoreError> {
+    pub fn put_features(
+        &mut self,
+        key: &str,
+        rec: &v1::FeatureSetRecord,
+    ) -> Result<(), StoreError> {
         let bytes = records::to_bytes(rec);
         self.txn.open_table(tables::FEATURES)?.insert(key, bytes.as_slice())?;
         Ok(())
     }
 
     /// Stores an object's embedding record, replacing any older one.
-    pub fn put_embedding(&mut self, key: &str, rec: &v1::EmbeddingRecord) -> Result<(), StoreError> {
+    pub fn put_embedding(
+        &mut self,
+        key: &str,
+        rec: &v1::EmbeddingRecord,
+    ) -> Result<(), StoreError> {
         let bytes = records::to_bytes(rec);
         self.txn.open_table(tables::EMBEDDINGS)?.insert(key, bytes.as_slice())?;
         Ok(())
     }
 
     /// Every embedding record as this transaction sees it, in key order.
-    pub fn embeddings(&self) -> Result<Vec<(String, Result<v1::EmbeddingRecord, StoreError>)>, StoreError> {
+    pub fn embeddings(
+        &self,
+    ) -> Result<Vec<(String, Result<v1::EmbeddingRecord, StoreError>)>, StoreError> {
         embeddings_in(&self.txn.open_table(tables::EMBEDDINGS)?)
     }
 
@@ -940,11 +1036,16 @@ impl WriteTx<'_> {
     pub fn similarity(&self) -> Result<Option<v1::SimilarityIndexRecord>, StoreError> {
         let t = self.txn.open_table(tables::SIMILARITY)?;
         let Some(v) = t.get(tables::SIMILARITY_KEY)? else { return Ok(None) };
-        records::from_bytes(v.value()).map(Some).map_err(|e| StoreError::corrupt("similarity", tables::SIMILARITY_KEY, e))
+        records::from_bytes(v.value())
+            .map(Some)
+            .map_err(|e| StoreError::corrupt("similarity", tables::SIMILARITY_KEY, e))
     }
 
     /// Replaces the similarity index, or removes it (`None`).
-    pub fn put_similarity(&mut self, rec: Option<&v1::SimilarityIndexRecord>) -> Result<(), StoreError> {
+    pub fn put_similarity(
+        &mut self,
+        rec: Option<&v1::SimilarityIndexRecord>,
+    ) -> Result<(), StoreError> {
         let mut t = self.txn.open_table(tables::SIMILARITY)?;
         match rec {
             Some(rec) => {
@@ -982,9 +1083,10 @@ impl WriteTx<'_> {
         }
         self.txn.commit()?;
         if self.durable
-            && let Ok(mut t) = self.store.last_durable.lock() {
-                *t = std::time::Instant::now();
-            }
+            && let Ok(mut t) = self.store.last_durable.lock()
+        {
+            *t = std::time::Instant::now();
+        }
         Ok(self.generation)
     }
 }

@@ -148,5 +148,15 @@ pub const BLOBS: TableDefinition<&[u8], &[u8]> = TableDefinition::new("blobs");
 
 /// Names of every table of this schema version, for `check` and the schema doc test.
 pub const ALL: &[&str] = &[
-    "meta", "objects", "meshes", "sdf", "grasps", "features", "embeddings", "similarity", "models", "releases", "blobs",
+    "meta",
+    "objects",
+    "meshes",
+    "sdf",
+    "grasps",
+    "features",
+    "embeddings",
+    "similarity",
+    "models",
+    "releases",
+    "blobs",
 ];

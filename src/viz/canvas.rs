@@ -9,8 +9,8 @@ use std::fmt::Write as _;
 
 use noto_sans_mono_bitmap::{FontWeight, RasterHeight, get_raster, get_raster_width};
 use tiny_skia::{
-    FillRule, LineCap, LineJoin, Mask, Paint, PathBuilder, Pixmap, PremultipliedColorU8, Rect, Stroke, StrokeDash,
-    Transform,
+    FillRule, LineCap, LineJoin, Mask, Paint, PathBuilder, Pixmap, PremultipliedColorU8, Rect,
+    Stroke, StrokeDash, Transform,
 };
 
 use super::{Rgb, VizError, check_size};
@@ -102,7 +102,13 @@ impl Prim {
         Prim::line(vec![vec![a, b]], color, width)
     }
 
-    pub(crate) fn text(x: f64, y: f64, text: impl Into<String>, anchor: Anchor, color: Rgb) -> Prim {
+    pub(crate) fn text(
+        x: f64,
+        y: f64,
+        text: impl Into<String>,
+        anchor: Anchor,
+        color: Rgb,
+    ) -> Prim {
         Prim::Text { x, y, text: text.into(), anchor, bold: false, color, up: false }
     }
 }
@@ -238,7 +244,13 @@ pub(crate) fn to_svg(width: u32, height: u32, bg: Rgb, prims: &[Prim]) -> String
                 body.push_str("/>\n");
             }
             Prim::Circle { cx, cy, r, fill, stroke } => {
-                let _ = write!(body, "<circle cx=\"{}\" cy=\"{}\" r=\"{}\"", num(*cx), num(*cy), num(*r));
+                let _ = write!(
+                    body,
+                    "<circle cx=\"{}\" cy=\"{}\" r=\"{}\"",
+                    num(*cx),
+                    num(*cy),
+                    num(*r)
+                );
                 match fill {
                     Some((c, o)) => {
                         let _ = write!(body, " fill=\"{}\" fill-opacity=\"{}\"", c.hex(), num(*o));
@@ -312,7 +324,11 @@ pub(crate) fn to_svg(width: u32, height: u32, bg: Rgb, prims: &[Prim]) -> String
 /// A new opaque pixmap filled with `bg`.
 pub(crate) fn pixmap(width: u32, height: u32, bg: Rgb) -> Result<Pixmap, VizError> {
     check_size(width, height)?;
-    let mut pm = Pixmap::new(width, height).ok_or(VizError::ImageSize { width, height, why: "too large" })?;
+    let mut pm = Pixmap::new(width, height).ok_or(VizError::ImageSize {
+        width,
+        height,
+        why: "too large",
+    })?;
     pm.fill(tiny_skia::Color::from_rgba8(bg.0, bg.1, bg.2, 255));
     Ok(pm)
 }
@@ -370,15 +386,29 @@ pub(crate) fn rasterize(pm: &mut Pixmap, prims: &[Prim]) {
                     stroke.line_cap = LineCap::Butt;
                 }
                 let m = clip_mask(pm, &l.clip, &mut masks);
-                pm.stroke_path(&path, &paint(l.color, l.opacity), &stroke, id, m.map(|i| &masks[i].1));
+                pm.stroke_path(
+                    &path,
+                    &paint(l.color, l.opacity),
+                    &stroke,
+                    id,
+                    m.map(|i| &masks[i].1),
+                );
             }
             Prim::Fill { polygons, color, opacity, clip, .. } => {
                 let Some(path) = build_path(polygons, true) else { continue };
                 let m = clip_mask(pm, clip, &mut masks);
-                pm.fill_path(&path, &paint(*color, *opacity), FillRule::Winding, id, m.map(|i| &masks[i].1));
+                pm.fill_path(
+                    &path,
+                    &paint(*color, *opacity),
+                    FillRule::Winding,
+                    id,
+                    m.map(|i| &masks[i].1),
+                );
             }
             Prim::Rect { x, y, w, h, fill, stroke } => {
-                let Some(rect) = Rect::from_xywh(fin(*x) as f32, fin(*y) as f32, fin(*w) as f32, fin(*h) as f32) else {
+                let Some(rect) =
+                    Rect::from_xywh(fin(*x) as f32, fin(*y) as f32, fin(*w) as f32, fin(*h) as f32)
+                else {
                     continue;
                 };
                 if let Some(c) = fill {
@@ -386,11 +416,19 @@ pub(crate) fn rasterize(pm: &mut Pixmap, prims: &[Prim]) {
                 }
                 if let Some((c, sw)) = stroke {
                     let stroke = Stroke { width: *sw as f32, ..Stroke::default() };
-                    pm.stroke_path(&PathBuilder::from_rect(rect), &paint(*c, 1.0), &stroke, id, None);
+                    pm.stroke_path(
+                        &PathBuilder::from_rect(rect),
+                        &paint(*c, 1.0),
+                        &stroke,
+                        id,
+                        None,
+                    );
                 }
             }
             Prim::Circle { cx, cy, r, fill, stroke } => {
-                let Some(path) = PathBuilder::from_circle(fin(*cx) as f32, fin(*cy) as f32, r.max(0.0) as f32) else {
+                let Some(path) =
+                    PathBuilder::from_circle(fin(*cx) as f32, fin(*cy) as f32, r.max(0.0) as f32)
+                else {
                     continue;
                 };
                 if let Some((c, o)) = fill {
@@ -410,7 +448,16 @@ pub(crate) fn rasterize(pm: &mut Pixmap, prims: &[Prim]) {
 
 /// Blends bitmap text into `pm`; see [`Prim::Text`].
 #[allow(clippy::too_many_arguments)]
-fn draw_text(pm: &mut Pixmap, x: f64, y: f64, text: &str, anchor: Anchor, bold: bool, color: Rgb, up: bool) {
+fn draw_text(
+    pm: &mut Pixmap,
+    x: f64,
+    y: f64,
+    text: &str,
+    anchor: Anchor,
+    bold: bool,
+    color: Rgb,
+    up: bool,
+) {
     let weight = if bold { FontWeight::Bold } else { FontWeight::Regular };
     let gw = get_raster_width(weight, RasterHeight::Size16);
     let len = text.chars().count() * gw;
@@ -429,8 +476,8 @@ fn draw_text(pm: &mut Pixmap, x: f64, y: f64, text: &str, anchor: Anchor, bold: 
     let (ox, oy) = (x.round() as i64, y.round() as i64);
     let pixels = pm.pixels_mut();
     for (k, c) in text.chars().enumerate() {
-        let Some(g) =
-            get_raster(c, weight, RasterHeight::Size16).or_else(|| get_raster('?', weight, RasterHeight::Size16))
+        let Some(g) = get_raster(c, weight, RasterHeight::Size16)
+            .or_else(|| get_raster('?', weight, RasterHeight::Size16))
         else {
             continue;
         };
@@ -476,7 +523,10 @@ pub(crate) fn rgb_bytes(pm: &Pixmap) -> Vec<u8> {
 pub(crate) fn encode_png(width: u32, height: u32, rgb: &[u8]) -> Result<Vec<u8>, VizError> {
     check_size(width, height)?;
     if rgb.len() as u64 != width as u64 * height as u64 * 3 {
-        return Err(VizError::Input(format!("{} bytes for a {width}x{height} RGB image", rgb.len())));
+        return Err(VizError::Input(format!(
+            "{} bytes for a {width}x{height} RGB image",
+            rgb.len()
+        )));
     }
     let mut out = Vec::new();
     let mut enc = png::Encoder::new(&mut out, width, height);
@@ -528,7 +578,11 @@ pub(crate) mod tests {
             .collect();
         assert!(!dark.is_empty());
         let half = text_width("MM") / 2.0;
-        assert!(dark.iter().all(|&(x, y)| (x as f64 - 30.0).abs() <= half + 1.0 && (y as f64 - 15.0).abs() <= 8.0));
+        assert!(
+            dark.iter()
+                .all(|&(x, y)| (x as f64 - 30.0).abs() <= half + 1.0
+                    && (y as f64 - 15.0).abs() <= 8.0)
+        );
     }
 
     #[test]

@@ -22,7 +22,6 @@ pub(crate) mod canvas;
 pub mod picture;
 pub mod plot;
 
-
 use std::fmt;
 
 /// Largest image side accepted, in pixels.
@@ -45,7 +44,9 @@ pub enum VizError {
 impl fmt::Display for VizError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            VizError::ImageSize { width, height, why } => write!(f, "image size {width}x{height}: {why}"),
+            VizError::ImageSize { width, height, why } => {
+                write!(f, "image size {width}x{height}: {why}")
+            }
             VizError::Input(m) => write!(f, "cannot draw input: {m}"),
             VizError::Png(m) => write!(f, "PNG encoding failed: {m}"),
         }
@@ -95,4 +96,5 @@ impl Rgb {
 }
 
 /// A default series palette (tab10 order).
-pub const PALETTE: [Rgb; 6] = [Rgb::BLUE, Rgb::ORANGE, Rgb::GREEN, Rgb::RED, Rgb::PURPLE, Rgb::GREY];
+pub const PALETTE: [Rgb; 6] =
+    [Rgb::BLUE, Rgb::ORANGE, Rgb::GREEN, Rgb::RED, Rgb::PURPLE, Rgb::GREY];

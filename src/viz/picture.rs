@@ -50,7 +50,11 @@ pub trait RayCast: Sync {
 
 impl RayCast for RayBvh {
     fn cast(&self, origin: &[f64; 3], dir: &[f64; 3], stack: &mut Vec<u32>) -> Option<f64> {
-        self.cast_with(&crate::math::Point3::from(*origin), &crate::math::Vector3::from(*dir), stack)
+        self.cast_with(
+            &crate::math::Point3::from(*origin),
+            &crate::math::Vector3::from(*dir),
+            stack,
+        )
     }
 }
 
@@ -135,13 +139,21 @@ impl PictureCamera {
     }
 
     /// [`PictureCamera::framing`] that also fits the points `extra`.
-    pub fn framing_points(lo: [f64; 3], hi: [f64; 3], extra: &[[f64; 3]], opts: &PictureOptions) -> PictureCamera {
+    pub fn framing_points(
+        lo: [f64; 3],
+        hi: [f64; 3],
+        extra: &[[f64; 3]],
+        opts: &PictureOptions,
+    ) -> PictureCamera {
         let c = lerp(lo, hi, 0.5);
         let diag = norm(sub(hi, lo));
         let diag = if diag > 0.0 && diag.is_finite() { diag } else { 1.0 };
-        let fov = if opts.fov_deg.is_finite() { opts.fov_deg.clamp(1.0, 170.0) } else { 30.0 }.to_radians();
-        let (az, el) =
-            (finite_or(opts.azimuth_deg, 35.0).to_radians(), finite_or(opts.elevation_deg, 25.0).to_radians());
+        let fov = if opts.fov_deg.is_finite() { opts.fov_deg.clamp(1.0, 170.0) } else { 30.0 }
+            .to_radians();
+        let (az, el) = (
+            finite_or(opts.azimuth_deg, 35.0).to_radians(),
+            finite_or(opts.elevation_deg, 25.0).to_radians(),
+        );
         let dir = [el.cos() * az.cos(), el.cos() * az.sin(), el.sin()];
         let forward = scale(dir, -1.0);
         let world_up = if el.cos().abs() < 1e-6 { [0.0, 1.0, 0.0] } else { [0.0, 0.0, 1.0] };
@@ -152,7 +164,8 @@ impl PictureCamera {
         let (half_w, half_h) = if w >= h { (s * w / h, s) } else { (s, s * h / w) };
         // Point q (relative to c) is at depth dist + q.forward; it is in frame when its offsets
         // across, over that depth, are within the image's half extents times FRAME_FILL.
-        let corners = (0..8).map(|i| [0, 1, 2].map(|k| if (i >> k) & 1 == 1 { hi[k] } else { lo[k] }));
+        let corners =
+            (0..8).map(|i| [0, 1, 2].map(|k| if (i >> k) & 1 == 1 { hi[k] } else { lo[k] }));
         let mut dist = 0.1 * diag;
         for p in corners.chain(extra.iter().copied()).filter(|p| p.iter().all(|x| x.is_finite())) {
             let q = sub(p, c);
@@ -217,7 +230,9 @@ pub fn render_picture(
     for f in faces {
         let corners = f.map(|i| vertices.get(i as usize).copied());
         if let [Some(a), Some(b), Some(c)] = corners
-            && [a, b, c].iter().all(|p| p.iter().all(|x| x.is_finite() && x.abs() < f32::MAX as f64))
+            && [a, b, c]
+                .iter()
+                .all(|p| p.iter().all(|x| x.is_finite() && x.abs() < f32::MAX as f64))
         {
             kept.push(*f);
             for p in [a, b, c] {
@@ -231,7 +246,10 @@ pub fn render_picture(
     if kept.is_empty() {
         return Err(VizError::Input("the mesh has no valid face".into()));
     }
-    let mesh = crate::mesh::TriMesh::new(vertices.iter().map(|&p| crate::math::Point3::from(p)).collect(), kept);
+    let mesh = crate::mesh::TriMesh::new(
+        vertices.iter().map(|&p| crate::math::Point3::from(p)).collect(),
+        kept,
+    );
     let bvh = RayBvh::new(&mesh);
     render_picture_with(&bvh, (lo, hi), grasps, opts)
 }
@@ -265,7 +283,11 @@ pub fn render_picture_with(
 
 /// The camera [`render_picture_with`] uses for `bounds` and `grasps`: it frames the box and
 /// the jaw-line ends within one box diagonal of the box.
-pub fn picture_camera(bounds: ([f64; 3], [f64; 3]), grasps: &[GraspMark], opts: &PictureOptions) -> PictureCamera {
+pub fn picture_camera(
+    bounds: ([f64; 3], [f64; 3]),
+    grasps: &[GraspMark],
+    opts: &PictureOptions,
+) -> PictureCamera {
     let (lo, hi) = bounds;
     let (c, diag) = (lerp(lo, hi, 0.5), norm(sub(hi, lo)));
     let ends: Vec<[f64; 3]> = grasps
@@ -282,7 +304,11 @@ fn jaw_ends(g: &GraspMark, opts: &PictureOptions) -> Option<([f64; 3], [f64; 3])
     let [c1, c2] = g.contacts;
     let d = sub(c2, c1);
     let len = norm(d);
-    if len.is_nan() || len <= 0.0 || !len.is_finite() || !c1.iter().chain(&c2).all(|x| x.is_finite()) {
+    if len.is_nan()
+        || len <= 0.0
+        || !len.is_finite()
+        || !c1.iter().chain(&c2).all(|x| x.is_finite())
+    {
         return None;
     }
     let a = scale(d, 1.0 / len);
@@ -313,7 +339,13 @@ fn depth_image(caster: &dyn RayCast, cam: &PictureCamera) -> Vec<f64> {
 }
 
 /// The shaded RGB image.
-fn shade(caster: &dyn RayCast, cam: &PictureCamera, depth: &[f64], opts: &PictureOptions, size: f64) -> Vec<u8> {
+fn shade(
+    caster: &dyn RayCast,
+    cam: &PictureCamera,
+    depth: &[f64],
+    opts: &PictureOptions,
+    size: f64,
+) -> Vec<u8> {
     let (w, h) = (cam.width as usize, cam.height as usize);
     let at = |u: isize, v: isize| -> Option<f64> {
         if u < 0 || v < 0 || u >= w as isize || v >= h as isize {
@@ -322,11 +354,14 @@ fn shade(caster: &dyn RayCast, cam: &PictureCamera, depth: &[f64], opts: &Pictur
         let z = depth[v as usize * w + u as usize];
         z.is_finite().then_some(z)
     };
-    let point = |u: isize, v: isize, z: f64| add(cam.eye, scale(cam.ray(u as f64 + 0.5, v as f64 + 0.5), z));
+    let point = |u: isize, v: isize, z: f64| {
+        add(cam.eye, scale(cam.ray(u as f64 + 0.5, v as f64 + 0.5), z))
+    };
     // Neighbours across a depth step larger than this are another surface.
     let jump = 0.05 * size;
     // Light from above left of the camera, and a weak fill from the right.
-    let key = normalize(add(scale(cam.forward, -1.0), add(scale(cam.up, 0.7), scale(cam.right, -0.5))));
+    let key =
+        normalize(add(scale(cam.forward, -1.0), add(scale(cam.up, 0.7), scale(cam.right, -0.5))));
     let fill = normalize(add(scale(cam.forward, -1.0), scale(cam.right, 0.8)));
     let base = opts.object_color;
     let bg = opts.background;
@@ -338,7 +373,8 @@ fn shade(caster: &dyn RayCast, cam: &PictureCamera, depth: &[f64], opts: &Pictur
             // One-sided difference along (du, dv): the side whose depth continues the curve
             // better (second difference), or the only side there is.
             let diff = |du: isize, dv: isize| -> Option<[f64; 3]> {
-                let near = |s: isize| at(u + s * du, v + s * dv).filter(|&zn| (zn - z).abs() < jump);
+                let near =
+                    |s: isize| at(u + s * du, v + s * dv).filter(|&zn| (zn - z).abs() < jump);
                 let (zp, zm) = (near(1), near(-1));
                 let err = |s: isize, zn: f64| match at(u + 2 * s * du, v + 2 * s * dv) {
                     Some(z2) => (2.0 * zn - z2 - z).abs(),
@@ -368,8 +404,9 @@ fn shade(caster: &dyn RayCast, cam: &PictureCamera, depth: &[f64], opts: &Pictur
             let n = if n.iter().all(|c| c.is_finite()) { n } else { normalize(scale(view, -1.0)) };
             let n = if dot(n, view) > 0.0 { scale(n, -1.0) } else { n };
             let l = 0.32 + 0.62 * dot(n, key).max(0.0) + 0.14 * dot(n, fill).max(0.0);
-            shades[v as usize * w + u as usize] =
-                Some([base.0 as f64 * l, base.1 as f64 * l, base.2 as f64 * l].map(|c| c.min(255.0)));
+            shades[v as usize * w + u as usize] = Some(
+                [base.0 as f64 * l, base.1 as f64 * l, base.2 as f64 * l].map(|c| c.min(255.0)),
+            );
         }
     }
     let mut rgb = vec![0u8; w * h * 3];
@@ -380,14 +417,19 @@ fn shade(caster: &dyn RayCast, cam: &PictureCamera, depth: &[f64], opts: &Pictur
             let i = v * w + u;
             let hit = shades[i].is_some();
             let nb = [(u.wrapping_sub(1), v), (u + 1, v), (u, v.wrapping_sub(1)), (u, v + 1)];
-            let nbs = || nb.iter().filter(|&&(x, y)| x < w && y < h).filter_map(|&(x, y)| shades[y * w + x]);
-            let edge = nb.iter().any(|&(x, y)| x < w && y < h && shades[y * w + x].is_some() != hit);
+            let nbs = || {
+                nb.iter().filter(|&&(x, y)| x < w && y < h).filter_map(|&(x, y)| shades[y * w + x])
+            };
+            let edge =
+                nb.iter().any(|&(x, y)| x < w && y < h && shades[y * w + x].is_some() != hit);
             let c = if edge {
                 // Silhouette: blend by the covered fraction of a 2x2 supersample.
                 let covered = [(0.25, 0.25), (0.75, 0.25), (0.25, 0.75), (0.75, 0.75)]
                     .iter()
                     .filter(|&&(a, b)| {
-                        caster.cast(&cam.eye, &cam.ray(u as f64 + a, v as f64 + b), &mut stack).is_some()
+                        caster
+                            .cast(&cam.eye, &cam.ray(u as f64 + a, v as f64 + b), &mut stack)
+                            .is_some()
                     })
                     .count();
                 let obj = shades[i].unwrap_or_else(|| {
@@ -433,8 +475,9 @@ fn grasp_prims(
         let zb = depth[v as usize * w + u as usize];
         z <= zb + 0.01 * size + 3.0 * cam.footprint(z)
     };
-    let valid =
-        |g: &GraspMark| jaw_ends(g, opts).is_some_and(|_| norm(sub(g.contacts[1], g.contacts[0])) > 1e-9 * size);
+    let valid = |g: &GraspMark| {
+        jaw_ends(g, opts).is_some_and(|_| norm(sub(g.contacts[1], g.contacts[0])) > 1e-9 * size)
+    };
     let mut order: Vec<usize> = (0..grasps.len()).filter(|&i| valid(&grasps[i])).collect();
     let key = |i: usize| if grasps[i].score.is_nan() { f64::NEG_INFINITY } else { grasps[i].score };
     order.sort_by(|&a, &b| key(b).total_cmp(&key(a)).then(a.cmp(&b)));
@@ -498,7 +541,13 @@ fn grasp_prims(
                     stroke: Some((Rgb(20, 20, 20), 1.2, 0.8)),
                 });
             } else {
-                prims.push(Prim::Circle { cx: u, cy: v, r: 3.5, fill: None, stroke: Some((color, 1.4, 0.8)) });
+                prims.push(Prim::Circle {
+                    cx: u,
+                    cy: v,
+                    r: 3.5,
+                    fill: None,
+                    stroke: Some((color, 1.4, 0.8)),
+                });
             }
         }
     }
@@ -510,12 +559,19 @@ fn grasp_prims(
 
 /// A box listing the best grasps' ranks and scores (and the worst), in the image corner that
 /// covers the fewest object pixels.
-fn legend(grasps: &[GraspMark], order: &[usize], depth: &[f64], (w, h): (usize, usize)) -> Vec<Prim> {
+fn legend(
+    grasps: &[GraspMark],
+    order: &[usize],
+    depth: &[f64],
+    (w, h): (usize, usize),
+) -> Vec<Prim> {
     const MAX_ROWS: usize = 7;
     let n = order.len();
     let row = GLYPH_H + 2.0;
     let color = |rank: usize| ramp(if n > 1 { rank as f64 / (n - 1) as f64 } else { 0.0 });
-    let entry = |rank: usize| (Some(color(rank)), format!("#{} {:.3}", rank + 1, grasps[order[rank]].score));
+    let entry = |rank: usize| {
+        (Some(color(rank)), format!("#{} {:.3}", rank + 1, grasps[order[rank]].score))
+    };
     let mut rows: Vec<(Option<Rgb>, String)> = Vec::new();
     if n <= MAX_ROWS {
         rows.extend((0..n).map(entry));
@@ -525,7 +581,11 @@ fn legend(grasps: &[GraspMark], order: &[usize], depth: &[f64], (w, h): (usize, 
         rows.push(entry(n - 1));
     }
     let head = format!("{n} grasp{} by score", if n == 1 { "" } else { "s" });
-    let tw = rows.iter().map(|(_, t)| text_width(t) + 20.0).chain([text_width(&head)]).fold(0.0, f64::max);
+    let tw = rows
+        .iter()
+        .map(|(_, t)| text_width(t) + 20.0)
+        .chain([text_width(&head)])
+        .fold(0.0, f64::max);
     let (bw, bh) = ((tw + 12.0).round(), ((rows.len() + 1) as f64 * row + 8.0).round());
     if bw + 16.0 > w as f64 || bh + 16.0 > h as f64 {
         return Vec::new();
@@ -554,7 +614,14 @@ fn legend(grasps: &[GraspMark], order: &[usize], depth: &[f64], (w, h): (usize, 
             clip: None,
             class: "",
         },
-        Prim::Rect { x: x0, y: y0, w: bw, h: bh, fill: None, stroke: Some((Rgb(190, 190, 190), 1.0)) },
+        Prim::Rect {
+            x: x0,
+            y: y0,
+            w: bw,
+            h: bh,
+            fill: None,
+            stroke: Some((Rgb(190, 190, 190), 1.0)),
+        },
         Prim::text(x0 + 6.0, y0 + 4.0 + row / 2.0, head, Anchor::Start, text),
     ];
     for (i, (c, t)) in rows.into_iter().enumerate() {
@@ -620,21 +687,37 @@ pub(crate) mod tests {
         assert_eq!((w, h), (640, 480));
         let px = |p| pixel(&rgb, w, p);
         let centre = px((320.0, 240.0));
-        assert!(centre != [255, 255, 255] && centre[0].abs_diff(centre[1]) < 12, "grey object {centre:?}");
-        for c in [(0.0, 0.0), (639.0, 0.0), (0.0, 479.0), (639.0, 479.0), (20.0, 240.0), (620.0, 240.0)] {
+        assert!(
+            centre != [255, 255, 255] && centre[0].abs_diff(centre[1]) < 12,
+            "grey object {centre:?}"
+        );
+        for c in
+            [(0.0, 0.0), (639.0, 0.0), (0.0, 479.0), (639.0, 479.0), (20.0, 240.0), (620.0, 240.0)]
+        {
             assert_eq!(px(c), [255, 255, 255], "background at {c:?}");
         }
         // The camera projects the cube's corners where it sees them: just outside the extreme
         // corners of the silhouette is background, just inside is object.
         let cam = PictureCamera::framing([0.0; 3], [1.0; 3], &opts);
-        let corners: Vec<(f64, f64)> = v.iter().map(|&p| cam.project(p).map(|(u, v, _)| (u, v)).unwrap()).collect();
+        let corners: Vec<(f64, f64)> =
+            v.iter().map(|&p| cam.project(p).map(|(u, v, _)| (u, v)).unwrap()).collect();
         let (cu, cv) = cam.project([0.5; 3]).map(|(u, v, _)| (u, v)).unwrap();
-        let extreme = |k: fn(&(f64, f64)) -> f64| corners.iter().copied().max_by(|a, b| k(a).total_cmp(&k(b))).unwrap();
+        let extreme = |k: fn(&(f64, f64)) -> f64| {
+            corners.iter().copied().max_by(|a, b| k(a).total_cmp(&k(b))).unwrap()
+        };
         for c in [extreme(|c| c.0), extreme(|c| -c.0), extreme(|c| c.1), extreme(|c| -c.1)] {
             let (du, dv) = (c.0 - cu, c.1 - cv);
             let l = du.hypot(dv);
-            assert_eq!(px((c.0 + 4.0 * du / l, c.1 + 4.0 * dv / l)), [255, 255, 255], "outside corner {c:?}");
-            assert_ne!(px((c.0 - 4.0 * du / l, c.1 - 4.0 * dv / l)), [255, 255, 255], "inside corner {c:?}");
+            assert_eq!(
+                px((c.0 + 4.0 * du / l, c.1 + 4.0 * dv / l)),
+                [255, 255, 255],
+                "outside corner {c:?}"
+            );
+            assert_ne!(
+                px((c.0 - 4.0 * du / l, c.1 - 4.0 * dv / l)),
+                [255, 255, 255],
+                "inside corner {c:?}"
+            );
         }
         // Lambert shading: the three visible faces differ in brightness.
         let faces = [[0.5, 0.5, 1.0], [1.0, 0.5, 0.5], [0.5, 1.0, 0.5]].map(|p| {
@@ -682,7 +765,13 @@ pub(crate) mod tests {
         let nan = GraspMark::from_contacts([f64::NAN, 0.0, 0.0], [1.0, 0.0, 0.0], 1.0);
         let same = GraspMark::from_contacts([0.5; 3], [0.5; 3], f64::NAN);
         let far = GraspMark::from_contacts([-1e9, 0.5, 0.5], [1e9, 0.5, 0.5], f64::NAN);
-        let odd = PictureOptions { fov_deg: f64::NAN, jaw_extension: f64::INFINITY, width: 7, height: 3, ..opts };
+        let odd = PictureOptions {
+            fov_deg: f64::NAN,
+            jaw_extension: f64::INFINITY,
+            width: 7,
+            height: 3,
+            ..opts
+        };
         let png = render_picture(&v, &f, &[nan, same, far], &odd).unwrap();
         assert_eq!(decode_rgb(&png).0, 7);
         // A box that is a point still frames.
@@ -703,14 +792,18 @@ pub(crate) mod tests {
 
     #[test]
     fn any_ray_caster_will_do() {
-        let opts = PictureOptions { width: 200, height: 200, legend: true, ..PictureOptions::default() };
+        let opts =
+            PictureOptions { width: 200, height: 200, legend: true, ..PictureOptions::default() };
         let g = GraspMark::from_contacts([-1.0, 0.0, 0.0], [1.0, 0.0, 0.0], 0.5);
         let png = render_picture_with(&Sphere, ([-1.0; 3], [1.0; 3]), &[g], &opts).unwrap();
         let (w, h, rgb) = decode_rgb(&png);
         assert_eq!((w, h), (200, 200));
         // Above the jaw line, which crosses the middle.
         let centre = pixel(&rgb, w, (100.0, 70.0));
-        assert!(centre[0] < 255 && centre[0] > 60 && centre[0].abs_diff(centre[2]) < 12, "{centre:?}");
+        assert!(
+            centre[0] < 255 && centre[0] > 60 && centre[0].abs_diff(centre[2]) < 12,
+            "{centre:?}"
+        );
         // Shading is smooth over the sphere: neighbouring pixels differ little.
         let next = pixel(&rgb, w, (101.0, 71.0));
         assert!(centre[0].abs_diff(next[0]) <= 4, "{centre:?} {next:?}");

@@ -52,11 +52,17 @@ impl Series {
     /// `t`'s value at `xs[i]`; non-finite values and missing entries are left out of that
     /// point, and a point with no value is NaN (a break in the line). A point with one value
     /// has a zero-width band.
-    pub fn from_trials(name: impl Into<String>, color: Rgb, xs: &[f64], trials: &[Vec<f64>]) -> Series {
+    pub fn from_trials(
+        name: impl Into<String>,
+        color: Rgb,
+        xs: &[f64],
+        trials: &[Vec<f64>],
+    ) -> Series {
         let mut points = Vec::with_capacity(xs.len());
         let mut band = Vec::with_capacity(xs.len());
         for (i, &x) in xs.iter().enumerate() {
-            let vals: Vec<f64> = trials.iter().filter_map(|t| t.get(i).copied()).filter(|v| v.is_finite()).collect();
+            let vals: Vec<f64> =
+                trials.iter().filter_map(|t| t.get(i).copied()).filter(|v| v.is_finite()).collect();
             let n = vals.len() as f64;
             if vals.is_empty() {
                 points.push((x, f64::NAN));
@@ -65,7 +71,8 @@ impl Series {
             }
             let mean = vals.iter().sum::<f64>() / n;
             let se = if vals.len() > 1 {
-                (vals.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / (n - 1.0)).sqrt() / n.sqrt()
+                (vals.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / (n - 1.0)).sqrt()
+                    / n.sqrt()
             } else {
                 0.0
             };
@@ -96,7 +103,11 @@ pub struct Figure {
 
 impl Figure {
     /// An empty figure: linear axes, automatic ranges, legend on.
-    pub fn new(title: impl Into<String>, x_label: impl Into<String>, y_label: impl Into<String>) -> Figure {
+    pub fn new(
+        title: impl Into<String>,
+        x_label: impl Into<String>,
+        y_label: impl Into<String>,
+    ) -> Figure {
         Figure {
             title: title.into(),
             x_label: x_label.into(),
@@ -142,7 +153,13 @@ pub struct GridLayout {
 
 impl Default for GridLayout {
     fn default() -> Self {
-        GridLayout { cols: 3, cell_width: 320, cell_height: 240, title: String::new(), shared_legend: true }
+        GridLayout {
+            cols: 3,
+            cell_width: 320,
+            cell_height: 240,
+            title: String::new(),
+            shared_legend: true,
+        }
     }
 }
 
@@ -312,7 +329,11 @@ fn next_step(step: f64) -> f64 {
 
 fn linear_ticks(lo: f64, hi: f64, step: f64) -> Vec<f64> {
     let (first, last) = ((lo / step - 1e-9).ceil(), (hi / step + 1e-9).floor());
-    if !(first.is_finite() && last.is_finite()) || last < first || last - first > 1000.0 || first.abs() > 1e15 {
+    if !(first.is_finite() && last.is_finite())
+        || last < first
+        || last - first > 1000.0
+        || first.abs() > 1e15
+    {
         return Vec::new();
     }
     let (first, last) = (first as i64, last as i64);
@@ -327,7 +348,11 @@ fn fmt_linear(v: f64, step: f64) -> String {
         return if v == 0.0 { "0".into() } else { fmt_exp(v) };
     }
     let decimals = (-(step.log10() + 1e-9).floor()).max(0.0) as usize;
-    let decimals = if (step * 10f64.powi(decimals as i32)).fract().abs() > 1e-6 { decimals + 1 } else { decimals };
+    let decimals = if (step * 10f64.powi(decimals as i32)).fract().abs() > 1e-6 {
+        decimals + 1
+    } else {
+        decimals
+    };
     let decimals = decimals.min(17);
     format!("{v:.decimals$}")
 }
@@ -336,7 +361,11 @@ fn fmt_exp(v: f64) -> String {
     let e = v.abs().log10().floor() as i32;
     let m = v / 10f64.powi(e);
     let m = (m * 100.0).round() / 100.0;
-    if (m - m.round()).abs() < 1e-9 { format!("{}e{e}", m.round() as i64) } else { format!("{m}e{e}") }
+    if (m - m.round()).abs() < 1e-9 {
+        format!("{}e{e}", m.round() as i64)
+    } else {
+        format!("{m}e{e}")
+    }
 }
 
 /// A tick label for `10^k` times `m` on a log axis.
@@ -364,7 +393,11 @@ struct Axis {
 
 impl Axis {
     fn map(&self, v: f64) -> f64 {
-        let (a, b, v) = if self.log { (self.lo.log10(), self.hi.log10(), v.log10()) } else { (self.lo, self.hi, v) };
+        let (a, b, v) = if self.log {
+            (self.lo.log10(), self.hi.log10(), v.log10())
+        } else {
+            (self.lo, self.hi, v)
+        };
         // Halved so that spans near f64::MAX do not overflow.
         self.p0 + (0.5 * v - 0.5 * a) / (0.5 * b - 0.5 * a) * (self.p1 - self.p0)
     }
@@ -387,15 +420,18 @@ impl Axis {
         let mut ax = Axis { lo, hi, log, p0, p1, major: Vec::new(), minor: Vec::new() };
         if log {
             let (d0, d1) = (lo.log10().floor() as i64, hi.log10().ceil() as i64);
-            let decades: Vec<i64> = (d0..=d1).filter(|&k| in_range(10f64.powi(k as i32), lo, hi)).collect();
+            let decades: Vec<i64> =
+                (d0..=d1).filter(|&k| in_range(10f64.powi(k as i32), lo, hi)).collect();
             if decades.len() >= 2 {
                 // Label every decade, or every n-th when the labels would touch.
                 // Plain numbers, unless some decade needs an exponent: then exponents throughout.
                 let exp = decades.iter().any(|&k| !(-4..6).contains(&k));
-                let label = |k: i64| if exp { format!("1e{k}") } else { fmt_log(10f64.powi(k as i32)) };
+                let label =
+                    |k: i64| if exp { format!("1e{k}") } else { fmt_log(10f64.powi(k as i32)) };
                 let mut every = 1usize;
                 loop {
-                    let labels: Vec<String> = decades.iter().step_by(every).map(|&k| label(k)).collect();
+                    let labels: Vec<String> =
+                        decades.iter().step_by(every).map(|&k| label(k)).collect();
                     let px_per_decade = len / (hi.log10() - lo.log10());
                     if px_per_decade * every as f64 >= min_gap(&labels) || every >= decades.len() {
                         break;
@@ -442,7 +478,11 @@ impl Axis {
             step *= 0.8;
         }
         loop {
-            let (l, h) = if snap { ((lo / step).floor() * step, (hi / step).ceil() * step) } else { (lo, hi) };
+            let (l, h) = if snap {
+                ((lo / step).floor() * step, (hi / step).ceil() * step)
+            } else {
+                (lo, hi)
+            };
             let ticks = linear_ticks(l, h, step);
             let labels: Vec<String> = ticks.iter().map(|&v| fmt_linear(v, step)).collect();
             let gap = len * step / (h - l);
@@ -464,7 +504,9 @@ fn in_range(v: f64, lo: f64, hi: f64) -> bool {
 
 /// Valid `(x, y)` runs of a series, split at skipped points.
 fn runs(points: &[(f64, f64)], log: bool) -> Vec<Vec<(f64, f64)>> {
-    split_valid(points.iter().map(|&(x, y)| ((x, y), x.is_finite() && y.is_finite() && (!log || x > 0.0))))
+    split_valid(
+        points.iter().map(|&(x, y)| ((x, y), x.is_finite() && y.is_finite() && (!log || x > 0.0))),
+    )
 }
 
 fn split_valid<T: Copy>(items: impl Iterator<Item = (T, bool)>) -> Vec<Vec<T>> {
@@ -511,10 +553,16 @@ fn thin(pts: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
 /// The primitives of `fig` drawn into the cell `(x, y, w, h)`.
 fn layout(fig: &Figure, cell: (f64, f64, f64, f64), legend: bool) -> Result<Vec<Prim>, VizError> {
     let (cx, cy, cw, ch) = cell;
-    let too_small = || VizError::ImageSize { width: cw as u32, height: ch as u32, why: "too small for the plot" };
+    let too_small = || VizError::ImageSize {
+        width: cw as u32,
+        height: ch as u32,
+        why: "too small for the plot",
+    };
     let log = fig.x_log;
-    let lines: Vec<Vec<Vec<(f64, f64)>>> = fig.series.iter().map(|s| runs(&s.points, log)).collect();
-    let bands: Vec<Vec<Vec<(f64, f64, f64)>>> = fig.series.iter().map(|s| band_runs(s, log)).collect();
+    let lines: Vec<Vec<Vec<(f64, f64)>>> =
+        fig.series.iter().map(|s| runs(&s.points, log)).collect();
+    let bands: Vec<Vec<Vec<(f64, f64, f64)>>> =
+        fig.series.iter().map(|s| band_runs(s, log)).collect();
 
     // Data ranges.
     let mut xs = (f64::INFINITY, f64::NEG_INFINITY);
@@ -543,24 +591,43 @@ fn layout(fig: &Figure, cell: (f64, f64, f64, f64), legend: bool) -> Result<Vec<
             (0.0, 1.0)
         }
     });
-    let (y_lo, y_hi) = y_fixed.unwrap_or_else(|| if ys.0 <= ys.1 { widen(ys.0, ys.1, false) } else { (0.0, 1.0) });
+    let (y_lo, y_hi) =
+        y_fixed.unwrap_or_else(|| if ys.0 <= ys.1 { widen(ys.0, ys.1, false) } else { (0.0, 1.0) });
 
     // Margins. The y ticks are chosen first (they depend only on the height), then the left
     // margin is made wide enough for their labels.
     let top = cy + PAD + if fig.title.is_empty() { 0.0 } else { GLYPH_H + PAD };
-    let bottom = cy + ch - PAD - GLYPH_H - TICK - 2.0 - if fig.x_label.is_empty() { 0.0 } else { GLYPH_H + 2.0 };
+    let bottom = cy + ch
+        - PAD
+        - GLYPH_H
+        - TICK
+        - 2.0
+        - if fig.x_label.is_empty() { 0.0 } else { GLYPH_H + 2.0 };
     if bottom - top < 20.0 {
         return Err(too_small());
     }
     let y_gap = |_: &[String]| GLYPH_H + 10.0;
-    let yaxis = Axis::new(y_lo, y_hi, false, (bottom, top), y_fixed.is_none(), y_fixed.is_some(), 50.0, &y_gap);
+    let yaxis = Axis::new(
+        y_lo,
+        y_hi,
+        false,
+        (bottom, top),
+        y_fixed.is_none(),
+        y_fixed.is_some(),
+        50.0,
+        &y_gap,
+    );
     let label_w = yaxis.major.iter().map(|(_, l)| text_width(l)).fold(0.0, f64::max);
-    let left = cx + PAD + if fig.y_label.is_empty() { 0.0 } else { GLYPH_H + PAD } + label_w + TICK + 3.0;
-    let x_gap = |labels: &[String]| labels.iter().map(|l| text_width(l)).fold(0.0, f64::max) + 2.0 * GLYPH_W;
+    let left =
+        cx + PAD + if fig.y_label.is_empty() { 0.0 } else { GLYPH_H + PAD } + label_w + TICK + 3.0;
+    let x_gap = |labels: &[String]| {
+        labels.iter().map(|l| text_width(l)).fold(0.0, f64::max) + 2.0 * GLYPH_W
+    };
     // Leave room right of the plot for half the widest x label, which may sit on the edge.
     let right_room = |labels: &[String]| labels.last().map_or(0.0, |l| text_width(l) / 2.0);
     let mut right = cx + cw - PAD.max(12.0);
-    let mut xaxis = Axis::new(x_lo, x_hi, log, (left, right), false, x_fixed.is_some(), 100.0, &x_gap);
+    let mut xaxis =
+        Axis::new(x_lo, x_hi, log, (left, right), false, x_fixed.is_some(), 100.0, &x_gap);
     let last_labels: Vec<String> = xaxis.major.iter().map(|(_, l)| l.clone()).collect();
     let room = right_room(&last_labels);
     if room + 2.0 > cx + cw - right {
@@ -571,7 +638,8 @@ fn layout(fig: &Figure, cell: (f64, f64, f64, f64), legend: bool) -> Result<Vec<
         return Err(too_small());
     }
     // Crisp 1-pixel lines sit on half pixels.
-    let (l, r, t, b) = (left.round() + 0.5, right.round() + 0.5, top.round() + 0.5, bottom.round() + 0.5);
+    let (l, r, t, b) =
+        (left.round() + 0.5, right.round() + 0.5, top.round() + 0.5, bottom.round() + 0.5);
     xaxis.p0 = l;
     xaxis.p1 = r;
     let mut yaxis = yaxis;
@@ -607,14 +675,22 @@ fn layout(fig: &Figure, cell: (f64, f64, f64, f64), legend: bool) -> Result<Vec<
     }
     let px_lines: Vec<Vec<Vec<(f64, f64)>>> = lines
         .iter()
-        .map(|runs| runs.iter().map(|run| thin(run.iter().map(|&(x, y)| to_px(x, y)).collect())).collect())
+        .map(|runs| {
+            runs.iter().map(|run| thin(run.iter().map(|&(x, y)| to_px(x, y)).collect())).collect()
+        })
         .collect();
     for (s, subpaths) in fig.series.iter().zip(&px_lines) {
         // A lone point (between breaks) shows as a dot when it is inside the plot area.
         for sp in subpaths.iter().filter(|sp| sp.len() == 1) {
             let (x, y) = sp[0];
             if x >= l - 0.5 && x <= r + 0.5 && y >= t - 0.5 && y <= b + 0.5 {
-                prims.push(Prim::Circle { cx: x, cy: y, r: 2.5, fill: Some((s.color, 1.0)), stroke: None });
+                prims.push(Prim::Circle {
+                    cx: x,
+                    cy: y,
+                    r: 2.5,
+                    fill: Some((s.color, 1.0)),
+                    stroke: None,
+                });
             }
         }
         prims.push(Prim::Line(Line {
@@ -628,11 +704,24 @@ fn layout(fig: &Figure, cell: (f64, f64, f64, f64), legend: bool) -> Result<Vec<
         }));
     }
     // Frame, ticks, labels.
-    prims.push(Prim::Rect { x: l, y: t, w: r - l, h: b - t, fill: None, stroke: Some((AXIS, 1.0)) });
+    prims.push(Prim::Rect {
+        x: l,
+        y: t,
+        w: r - l,
+        h: b - t,
+        fill: None,
+        stroke: Some((AXIS, 1.0)),
+    });
     for (v, label) in &xaxis.major {
         let x = xaxis.map(*v).round() + 0.5;
         prims.push(Prim::segment((x, b), (x, b + TICK), AXIS, 1.0));
-        prims.push(Prim::text(x, b + TICK + 2.0 + GLYPH_H / 2.0, label.clone(), Anchor::Middle, TEXT));
+        prims.push(Prim::text(
+            x,
+            b + TICK + 2.0 + GLYPH_H / 2.0,
+            label.clone(),
+            Anchor::Middle,
+            TEXT,
+        ));
     }
     for &v in &xaxis.minor {
         let x = xaxis.map(v).round() + 0.5;
@@ -677,13 +766,20 @@ fn layout(fig: &Figure, cell: (f64, f64, f64, f64), legend: bool) -> Result<Vec<
 
 /// The legend box in the inside corner of the plot area `(l, t, r, b)` that covers the fewest
 /// line samples; nothing when no series is named or the box does not fit.
-fn legend_prims(fig: &Figure, px_lines: &[Vec<Vec<(f64, f64)>>], (l, t, r, b): (f64, f64, f64, f64)) -> Vec<Prim> {
+fn legend_prims(
+    fig: &Figure,
+    px_lines: &[Vec<Vec<(f64, f64)>>],
+    (l, t, r, b): (f64, f64, f64, f64),
+) -> Vec<Prim> {
     let named: Vec<&Series> = fig.series.iter().filter(|s| !s.name.is_empty()).collect();
     if named.is_empty() {
         return Vec::new();
     }
     let text_w = named.iter().map(|s| text_width(&s.name)).fold(0.0, f64::max);
-    let (w, h) = ((SWATCH + 6.0 + text_w + 2.0 * PAD).round(), (named.len() as f64 * LEGEND_ROW + PAD).round());
+    let (w, h) = (
+        (SWATCH + 6.0 + text_w + 2.0 * PAD).round(),
+        (named.len() as f64 * LEGEND_ROW + PAD).round(),
+    );
     let inset = 8.0;
     if w + 2.0 * inset > r - l || h + 2.0 * inset > b - t {
         return Vec::new();
@@ -696,7 +792,9 @@ fn legend_prims(fig: &Figure, px_lines: &[Vec<Vec<(f64, f64)>>], (l, t, r, b): (
         (r - inset - w, b - inset - h),
     ];
     let cost = |(x0, y0): (f64, f64)| {
-        let inside = |(x, y): (f64, f64)| x >= x0 - 2.0 && x <= x0 + w + 2.0 && y >= y0 - 2.0 && y <= y0 + h + 2.0;
+        let inside = |(x, y): (f64, f64)| {
+            x >= x0 - 2.0 && x <= x0 + w + 2.0 && y >= y0 - 2.0 && y <= y0 + h + 2.0
+        };
         let mut n = 0usize;
         for sp in px_lines.iter().flatten() {
             for seg in sp.windows(2) {
@@ -754,16 +852,19 @@ mod tests {
     fn fig5() -> Figure {
         let xs: Vec<f64> = (1..=2000).map(|i| i as f64).collect();
         let curve = |rate: f64| -> Series {
-            let pts: Vec<(f64, f64)> = xs.iter().map(|&x| (x, 1.0 - (-(x / rate)).exp() * 0.6)).collect();
+            let pts: Vec<(f64, f64)> =
+                xs.iter().map(|&x| (x, 1.0 - (-(x / rate)).exp() * 0.6)).collect();
             let band = pts.iter().map(|&(_, y)| (y - 0.03, y + 0.03)).collect();
             Series::new("", Rgb::BLUE, pts).with_band(band)
         };
         let mut f = Figure::new("Normalised P_F", "iteration", "P_F / best");
         f.x_log = true;
         f.y_range = Some((0.0, 1.0));
-        for (name, color, rate) in
-            [("uniform", Rgb::BLUE, 800.0), ("thompson", Rgb::ORANGE, 200.0), ("dexnet", Rgb::GREEN, 50.0)]
-        {
+        for (name, color, rate) in [
+            ("uniform", Rgb::BLUE, 800.0),
+            ("thompson", Rgb::ORANGE, 200.0),
+            ("dexnet", Rgb::GREEN, 50.0),
+        ] {
             let mut s = curve(rate);
             s.name = name.into();
             s.color = color;
@@ -782,13 +883,22 @@ mod tests {
             let root = doc.root_element();
             assert_eq!(root.tag_name().name(), "svg");
             assert_eq!(root.attribute("width"), Some("640"));
-            let series: Vec<_> = doc.descendants().filter(|n| n.attribute("class") == Some("series")).collect();
+            let series: Vec<_> =
+                doc.descendants().filter(|n| n.attribute("class") == Some("series")).collect();
             assert_eq!(series.len(), 3);
             assert_eq!(series[2].attribute("stroke"), Some(Rgb::GREEN.hex().as_str()));
-            assert_eq!(doc.descendants().filter(|n| n.attribute("class") == Some("band")).count(), 3);
-            let texts: Vec<&str> =
-                doc.descendants().filter(|n| n.has_tag_name("text")).filter_map(|n| n.text()).collect();
-            for name in ["uniform", "thompson", "dexnet", "Normalised P_F", "iteration", "P_F / best"] {
+            assert_eq!(
+                doc.descendants().filter(|n| n.attribute("class") == Some("band")).count(),
+                3
+            );
+            let texts: Vec<&str> = doc
+                .descendants()
+                .filter(|n| n.has_tag_name("text"))
+                .filter_map(|n| n.text())
+                .collect();
+            for name in
+                ["uniform", "thompson", "dexnet", "Normalised P_F", "iteration", "P_F / best"]
+            {
                 assert!(texts.contains(&name), "missing text {name} in {texts:?}");
             }
             if log {
@@ -859,7 +969,11 @@ mod tests {
             assert!(f.to_svg(w, h).is_err(), "{w}x{h}");
         }
         // Huge values stay finite in the output.
-        f.series.push(Series::new("huge", Rgb::PURPLE, vec![(1.0, 1e300), (2.0, -1e300), (1e300, 0.0)]));
+        f.series.push(Series::new(
+            "huge",
+            Rgb::PURPLE,
+            vec![(1.0, 1e300), (2.0, -1e300), (1e300, 0.0)],
+        ));
         f.y_range = Some((0.0, 1.0));
         let svg = f.to_svg(300, 200).unwrap();
         assert!(!svg.contains("NaN") && !svg.contains("inf"));
@@ -883,7 +997,12 @@ mod tests {
 
     #[test]
     fn trials_give_mean_and_standard_error() {
-        let s = Series::from_trials("t", Rgb::BLUE, &[1.0, 2.0, 3.0], &[vec![1.0, 2.0, f64::NAN], vec![3.0, 2.0]]);
+        let s = Series::from_trials(
+            "t",
+            Rgb::BLUE,
+            &[1.0, 2.0, 3.0],
+            &[vec![1.0, 2.0, f64::NAN], vec![3.0, 2.0]],
+        );
         assert_eq!(s.points[0], (1.0, 2.0));
         let (lo, hi) = s.band.as_ref().unwrap()[0];
         // Values 1 and 3: sample sd sqrt(2), standard error sqrt(2) / sqrt(2) = 1.
@@ -919,12 +1038,21 @@ mod tests {
                 f
             })
             .collect();
-        let g =
-            GridLayout { cols: 3, cell_width: 300, cell_height: 220, title: "Per object".into(), shared_legend: true };
+        let g = GridLayout {
+            cols: 3,
+            cell_width: 300,
+            cell_height: 220,
+            title: "Per object".into(),
+            shared_legend: true,
+        };
         let svg = grid_to_svg(&figs, &g).unwrap();
         let doc = roxmltree::Document::parse(&svg).unwrap();
-        assert_eq!(doc.descendants().filter(|n| n.attribute("class") == Some("series")).count(), 15);
-        let texts: Vec<&str> = doc.descendants().filter(|n| n.has_tag_name("text")).filter_map(|n| n.text()).collect();
+        assert_eq!(
+            doc.descendants().filter(|n| n.attribute("class") == Some("series")).count(),
+            15
+        );
+        let texts: Vec<&str> =
+            doc.descendants().filter(|n| n.has_tag_name("text")).filter_map(|n| n.text()).collect();
         assert_eq!(texts.iter().filter(|t| **t == "dexnet").count(), 1, "one shared legend");
         let (w, h, _) = decode_rgb(&grid_to_png(&figs, &g).unwrap());
         assert_eq!(w, 900);

@@ -37,7 +37,8 @@ pub fn stderr(o: &Output) -> String {
 
 /// Parses stdout as exactly one JSON document.
 pub fn json(o: &Output) -> serde_json::Value {
-    serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("stdout is not one JSON document ({e}): {}", stdout(o)))
+    serde_json::from_slice(&o.stdout)
+        .unwrap_or_else(|e| panic!("stdout is not one JSON document ({e}): {}", stdout(o)))
 }
 
 /// A Python interpreter that imports every module in `modules`: `DEXNET_PYTHON`, the repository's

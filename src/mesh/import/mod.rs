@@ -102,19 +102,11 @@ pub enum ParseError {
     /// (1-based or negative for OBJ, 0-based elsewhere); `count` is the number of vertices it
     /// could refer to.
     #[error("{at}: vertex index {index} is out of range for {}", vertices(.count))]
-    IndexOutOfRange {
-        at: Location,
-        index: i64,
-        count: usize,
-    },
+    IndexOutOfRange { at: Location, index: i64, count: usize },
     /// A declared count is larger than the rest of the file could possibly hold, so the file is
     /// corrupt or truncated; nothing was allocated for it.
     #[error("{at}: {declared} declared, more than the {available} bytes that follow can hold")]
-    CountTooLarge {
-        at: Location,
-        declared: String,
-        available: usize,
-    },
+    CountTooLarge { at: Location, declared: String, available: usize },
     /// A valid but unsupported variant of a format (4-D or binary OFF, an unknown PLY type...).
     #[error("{at}: unsupported {what}")]
     Unsupported { at: Location, what: String },
@@ -174,11 +166,7 @@ struct Fan {
 impl Fan {
     #[inline]
     fn new() -> Fan {
-        Fan {
-            first: 0,
-            prev: 0,
-            len: 0,
-        }
+        Fan { first: 0, prev: 0, len: 0 }
     }
 
     #[inline]
@@ -204,11 +192,7 @@ fn show(token: &[u8]) -> String {
 
 /// `1 vertex`, `3 vertices`: a count with its noun in the right number.
 fn counted(n: u64, one: &str, many: &str) -> String {
-    if n == 1 {
-        format!("1 {one}")
-    } else {
-        format!("{n} {many}")
-    }
+    if n == 1 { format!("1 {one}") } else { format!("{n} {many}") }
 }
 
 fn vertices(n: &usize) -> String {
@@ -245,9 +229,7 @@ fn parse_f64(s: &[u8]) -> Option<f64> {
     let mut mantissa: u64 = 0;
     let mut digits = 0usize;
     while i < len && s[i].is_ascii_digit() {
-        mantissa = mantissa
-            .wrapping_mul(10)
-            .wrapping_add(u64::from(s[i] - b'0'));
+        mantissa = mantissa.wrapping_mul(10).wrapping_add(u64::from(s[i] - b'0'));
         digits += 1;
         i += 1;
     }
@@ -255,9 +237,7 @@ fn parse_f64(s: &[u8]) -> Option<f64> {
     if i < len && s[i] == b'.' {
         i += 1;
         while i < len && s[i].is_ascii_digit() {
-            mantissa = mantissa
-                .wrapping_mul(10)
-                .wrapping_add(u64::from(s[i] - b'0'));
+            mantissa = mantissa.wrapping_mul(10).wrapping_add(u64::from(s[i] - b'0'));
             digits += 1;
             exp -= 1;
             i += 1;
@@ -294,11 +274,7 @@ fn parse_f64(s: &[u8]) -> Option<f64> {
         return parse_f64_slow(s);
     }
     let m = mantissa as f64;
-    let v = if exp >= 0 {
-        m * POW10[exp as usize]
-    } else {
-        m / POW10[(-exp) as usize]
-    };
+    let v = if exp >= 0 { m * POW10[exp as usize] } else { m / POW10[(-exp) as usize] };
     Some(if neg { -v } else { v })
 }
 
@@ -329,11 +305,7 @@ fn parse_i64(s: &[u8]) -> Option<i64> {
     match s.first()? {
         b'-' => {
             let v = parse_u64(&s[1..])?;
-            if v <= i64::MAX as u64 + 1 {
-                Some((v as i64).wrapping_neg())
-            } else {
-                None
-            }
+            if v <= i64::MAX as u64 + 1 { Some((v as i64).wrapping_neg()) } else { None }
         }
         b'+' => i64::try_from(parse_u64(&s[1..])?).ok(),
         _ => i64::try_from(parse_u64(s)?).ok(),
@@ -365,16 +337,8 @@ struct Text<'a> {
 impl<'a> Text<'a> {
     /// Starts at the beginning, past a UTF-8 byte order mark if there is one.
     fn new(bytes: &'a [u8]) -> Text<'a> {
-        let pos = if bytes.starts_with(b"\xEF\xBB\xBF") {
-            3
-        } else {
-            0
-        };
-        Text {
-            bytes,
-            pos,
-            line: 1,
-        }
+        let pos = if bytes.starts_with(b"\xEF\xBB\xBF") { 3 } else { 0 };
+        Text { bytes, pos, line: 1 }
     }
 
     /// Starts at `pos`, which is on line `line`.
@@ -443,11 +407,7 @@ impl<'a> Text<'a> {
     #[inline]
     fn token(&mut self, comments: bool) -> Option<&'a [u8]> {
         self.skip_space(comments);
-        if self.pos >= self.bytes.len() {
-            None
-        } else {
-            Some(self.word())
-        }
+        if self.pos >= self.bytes.len() { None } else { Some(self.word()) }
     }
 
     /// The next token on the current line, `None` at its end.
@@ -504,11 +464,7 @@ fn find_newline(bytes: &[u8]) -> Option<usize> {
         }
         base += 8;
     }
-    chunks
-        .remainder()
-        .iter()
-        .position(|&b| b == b'\n')
-        .map(|k| base + k)
+    chunks.remainder().iter().position(|&b| b == b'\n').map(|k| base + k)
 }
 
 #[cfg(test)]
@@ -529,14 +485,8 @@ mod tests {
     ];
 
     /// The cube's six faces as quads (0-based), counter-clockwise seen from outside.
-    pub(super) const CUBE_QUADS: [[u32; 4]; 6] = [
-        [0, 3, 2, 1],
-        [4, 5, 6, 7],
-        [0, 1, 5, 4],
-        [1, 2, 6, 5],
-        [2, 3, 7, 6],
-        [3, 0, 4, 7],
-    ];
+    pub(super) const CUBE_QUADS: [[u32; 4]; 6] =
+        [[0, 3, 2, 1], [4, 5, 6, 7], [0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6], [3, 0, 4, 7]];
 
     /// The cube's twelve triangles, fanned from each quad's first corner, as corner positions.
     pub(super) fn cube_triangles() -> Vec<[[f64; 3]; 3]> {
@@ -554,18 +504,15 @@ mod tests {
     /// (keeping the winding), sorted: equal for meshes with the same oriented triangle set
     /// however their vertices are indexed.
     pub(super) fn canonical(mesh: &TriMesh) -> Vec<[[f64; 3]; 3]> {
-        let tris = (0..mesh.faces.len())
-            .map(|f| mesh.triangle(f).map(|p| [p.x, p.y, p.z]))
-            .collect();
+        let tris =
+            (0..mesh.faces.len()).map(|f| mesh.triangle(f).map(|p| [p.x, p.y, p.z])).collect();
         canonical_corners(tris)
     }
 
     pub(super) fn canonical_corners(mut tris: Vec<[[f64; 3]; 3]>) -> Vec<[[f64; 3]; 3]> {
         let less = |a: &[f64; 3], b: &[f64; 3]| a.partial_cmp(b).expect("finite");
         for t in &mut tris {
-            let k = (0..3)
-                .min_by(|&i, &j| less(&t[i], &t[j]))
-                .expect("three corners");
+            let k = (0..3).min_by(|&i, &j| less(&t[i], &t[j])).expect("three corners");
             t.rotate_left(k);
         }
         tris.sort_by(|a, b| a.partial_cmp(b).expect("finite"));
@@ -577,21 +524,12 @@ mod tests {
         if mesh.faces.is_empty() {
             return Err("no faces".to_string());
         }
-        if let Some(f) = mesh
-            .faces
-            .iter()
-            .find(|f| f.iter().any(|&i| i as usize >= mesh.vertices.len()))
+        if let Some(f) =
+            mesh.faces.iter().find(|f| f.iter().any(|&i| i as usize >= mesh.vertices.len()))
         {
-            return Err(format!(
-                "face {f:?} out of range for {} vertices",
-                mesh.vertices.len()
-            ));
+            return Err(format!("face {f:?} out of range for {} vertices", mesh.vertices.len()));
         }
-        if let Some(v) = mesh
-            .vertices
-            .iter()
-            .find(|v| !v.coords.iter().all(|c| c.is_finite()))
-        {
+        if let Some(v) = mesh.vertices.iter().find(|v| !v.coords.iter().all(|c| c.is_finite())) {
             return Err(format!("non-finite vertex {v:?}"));
         }
         Ok(())
@@ -650,33 +588,16 @@ mod tests {
 
     #[test]
     fn numbers() {
-        for s in [
-            "0",
-            "-0.5",
-            "1.25e3",
-            "+7",
-            "0.094795",
-            "-1.5E-7",
-            "123456789.123456789",
-            ".5",
-            "5.",
-        ] {
+        for s in
+            ["0", "-0.5", "1.25e3", "+7", "0.094795", "-1.5E-7", "123456789.123456789", ".5", "5."]
+        {
             assert_eq!(parse_f64(s.as_bytes()), s.parse::<f64>().ok(), "{s}");
         }
-        for s in [
-            "1e400",
-            "nan",
-            "-inf",
-            "1e-400",
-            "0.1234567890123456789012",
-            "9007199254740993",
-        ] {
+        for s in ["1e400", "nan", "-inf", "1e-400", "0.1234567890123456789012", "9007199254740993"]
+        {
             let ours = parse_f64(s.as_bytes()).expect(s);
             let std = s.parse::<f64>().expect(s);
-            assert!(
-                ours.to_bits() == std.to_bits() || (ours.is_nan() && std.is_nan()),
-                "{s}"
-            );
+            assert!(ours.to_bits() == std.to_bits() || (ours.is_nan() && std.is_nan()), "{s}");
         }
         for s in ["", "-", ".", "e5", "1e", "1.2.3", "1,5", "abc"] {
             assert_eq!(parse_f64(s.as_bytes()), None, "{s}");
@@ -758,11 +679,7 @@ end_header
     /// The cube as binary PLY in either byte order, with mixed scalar types, extra vertex and
     /// face properties, a skipped list and an `edge` element between vertices and faces.
     pub(super) fn cube_ply_binary(big_endian: bool) -> Vec<u8> {
-        let order = if big_endian {
-            "binary_big_endian"
-        } else {
-            "binary_little_endian"
-        };
+        let order = if big_endian { "binary_big_endian" } else { "binary_little_endian" };
         let mut out = format!(
             "ply\r\nformat {order} 1.0\r\ncomment mixed types\r\nobj_info cube\r\n\
              element vertex 8\r\nproperty double x\r\nproperty uchar red\r\n\
@@ -809,11 +726,7 @@ end_header
     pub(super) fn cube_stl_ascii() -> String {
         let mut out = String::from("solid cube\n");
         for (k, t) in cube_triangles().iter().enumerate() {
-            let facet = if k == 3 {
-                "FACET NORMAL"
-            } else {
-                "facet normal"
-            };
+            let facet = if k == 3 { "FACET NORMAL" } else { "facet normal" };
             out.push_str(&format!("  {facet} 0 0 0\n    outer loop\n"));
             for p in t {
                 out.push_str(&format!("      vertex {} {} {}\n", p[0], p[1], p[2]));
@@ -854,11 +767,7 @@ end_header
             ("ply binary be", cube_ply_binary(true), Format::Ply),
             ("stl ascii", cube_stl_ascii().into_bytes(), Format::Stl),
             ("stl binary", cube_stl_binary(b"binary cube"), Format::Stl),
-            (
-                "stl binary, solid header",
-                cube_stl_binary(b"solid cube"),
-                Format::Stl,
-            ),
+            ("stl binary, solid header", cube_stl_binary(b"solid cube"), Format::Stl),
         ];
         for (name, bytes, format) in cases {
             let mesh = parse(&bytes, format).unwrap_or_else(|e| panic!("{name}: {e}"));

@@ -51,13 +51,7 @@ pub fn parse(bytes: &[u8]) -> Result<TriMesh, ParseError> {
                         what: "a mesh of more than 2^32 - 1 vertices".to_string(),
                     });
                 }
-                vertices.push(point(
-                    xyz[0],
-                    xyz[1],
-                    xyz[2],
-                    vertices.len(),
-                    Location::Line(line),
-                )?);
+                vertices.push(point(xyz[0], xyz[1], xyz[2], vertices.len(), Location::Line(line))?);
                 skip_statement(&mut t);
             }
             b"f" => {
@@ -119,11 +113,7 @@ fn corner_vertex(tok: &[u8]) -> Option<i64> {
 /// vertices so far; positive ones may point past them (checked at the end of the file).
 #[inline]
 fn resolve(index: i64, defined: usize, at: Location) -> Result<u64, ParseError> {
-    let out_of_range = || ParseError::IndexOutOfRange {
-        at,
-        index,
-        count: defined,
-    };
+    let out_of_range = || ParseError::IndexOutOfRange { at, index, count: defined };
     if index > 0 {
         let i = (index - 1) as u64;
         if i > u64::from(u32::MAX) - 1 {
@@ -227,10 +217,7 @@ mod tests {
             })
             .collect::<Vec<_>>()
             .join("\n");
-        assert_eq!(
-            canonical(&parse(relative.as_bytes()).expect("valid")),
-            canonical(&mesh)
-        );
+        assert_eq!(canonical(&parse(relative.as_bytes()).expect("valid")), canonical(&mesh));
     }
 
     #[test]
@@ -270,30 +257,15 @@ mod tests {
             err("v 0 0 0\nf 0 1 1\n"),
             "line 2: vertex index 0 is invalid, obj indices start at 1"
         );
-        assert_eq!(
-            err("v 0 0 0\n\nf 1 1\n"),
-            "line 3: face has 2 vertices, at least 3 needed"
-        );
-        assert_eq!(
-            err("v 0 0\n"),
-            "line 1: vertex needs 3 coordinates, found 2"
-        );
-        assert_eq!(
-            err("# c\nv 0 x 0\n"),
-            "line 2: expected a vertex coordinate, found `x`"
-        );
+        assert_eq!(err("v 0 0 0\n\nf 1 1\n"), "line 3: face has 2 vertices, at least 3 needed");
+        assert_eq!(err("v 0 0\n"), "line 1: vertex needs 3 coordinates, found 2");
+        assert_eq!(err("# c\nv 0 x 0\n"), "line 2: expected a vertex coordinate, found `x`");
         assert_eq!(
             err("v 0 0 0\nf 1 a 1\n"),
             "line 2: expected a face corner like `7` or `7/2/5`, found `a`"
         );
-        assert_eq!(
-            err("v 0 0 0\nv 1 nan 0\n"),
-            "line 2: vertex 1 has a non-finite coordinate"
-        );
-        assert_eq!(
-            err("v 0 0 1e999\n"),
-            "line 1: vertex 0 has a non-finite coordinate"
-        );
+        assert_eq!(err("v 0 0 0\nv 1 nan 0\n"), "line 2: vertex 1 has a non-finite coordinate");
+        assert_eq!(err("v 0 0 1e999\n"), "line 1: vertex 0 has a non-finite coordinate");
         assert_eq!(err("v 0 0 0\nv 1 0 0\nv 0 1 0\n"), "no faces");
         assert_eq!(err("# only a comment\n"), "no faces");
         assert_eq!(err(""), "empty file");
@@ -306,9 +278,6 @@ mod tests {
     #[test]
     fn survives_truncation_and_byte_flips() {
         fuzz(CUBE_OBJ.as_bytes(), parse);
-        fuzz(
-            b"v 0 0 0 \\\r\nv 1 0 0\nv 0 1 0\nf -1/1/1 -2//2 -3/3 \\\n 1\n",
-            parse,
-        );
+        fuzz(b"v 0 0 0 \\\r\nv 1 0 0\nv 0 1 0\nf -1/1/1 -2//2 -3/3 \\\n 1\n", parse);
     }
 }

@@ -183,10 +183,7 @@ fn header(tok: &[u8], at: Location) -> Result<(&[u8], bool), ParseError> {
     if four {
         return Err(ParseError::Unsupported {
             at,
-            what: format!(
-                "4-dimensional off ({}), only 3-d meshes can be imported",
-                show(tok)
-            ),
+            what: format!("4-dimensional off ({}), only 3-d meshes can be imported", show(tok)),
         });
     }
     Ok((glued, dimension))
@@ -235,11 +232,7 @@ mod tests {
         assert_eq!(mesh.faces.len(), 12);
         // Counts on the header's line, comments and blank lines anywhere: the same cube.
         let messy = CUBE_OFF
-            .replacen(
-                "OFF\n8 6 0\n",
-                "# made by hand\n\nOFF 8 6 0 # counts\n\n# vertices\n",
-                1,
-            )
+            .replacen("OFF\n8 6 0\n", "# made by hand\n\nOFF 8 6 0 # counts\n\n# vertices\n", 1)
             .replace("4 2 3 7 6", "4 2 3 7 6 # top\n");
         assert_eq!(canonical(&ok(&messy)), canonical(&mesh));
     }
@@ -248,28 +241,16 @@ mod tests {
     fn real_world_variants() {
         let variants = [
             ("plain", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n"),
-            (
-                "glued modelnet header",
-                "OFF3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n",
-            ),
+            ("glued modelnet header", "OFF3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n"),
             ("no header", "3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n"),
-            (
-                "counts on header line",
-                "OFF 3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n",
-            ),
+            ("counts on header line", "OFF 3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n"),
             ("no edge count", "OFF\n3 1\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n"),
-            (
-                "crlf",
-                "OFF\r\n3 1 0\r\n0 0 0\r\n1 0 0\r\n0 1 0\r\n3 0 1 2\r\n",
-            ),
+            ("crlf", "OFF\r\n3 1 0\r\n0 0 0\r\n1 0 0\r\n0 1 0\r\n3 0 1 2\r\n"),
             (
                 "coff with rgba vertices",
                 "COFF\n3 1 0\n0 0 0 255 0 0 255\n1 0 0 0 255 0 255\n0 1 0 0 0 255 255\n3 0 1 2\n",
             ),
-            (
-                "noff with normals",
-                "NOFF\n3 1 0\n0 0 0 0 0 1\n1 0 0 0 0 1\n0 1 0 0 0 1\n3 0 1 2\n",
-            ),
+            ("noff with normals", "NOFF\n3 1 0\n0 0 0 0 0 1\n1 0 0 0 0 1\n0 1 0 0 0 1\n3 0 1 2\n"),
             (
                 "cnoff",
                 "CNOFF\n3 1 0\n0 0 0 0 0 1 0.1 0.2 0.3 1\n1 0 0 0 0 1 1 1 1 1\n0 1 0 0 0 1 0 0 0 1\n3 0 1 2\n",
@@ -278,32 +259,17 @@ mod tests {
                 "stoff with texture coords",
                 "STOFF\n3 1 0\n0 0 0 0 0\n1 0 0 1 0\n0 1 0 0 1\n3 0 1 2\n",
             ),
-            (
-                "face colour",
-                "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2 0.8 0.1 0.1 1.0\n",
-            ),
-            (
-                "face colour ints",
-                "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2 255 0 0\n",
-            ),
+            ("face colour", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2 0.8 0.1 0.1 1.0\n"),
+            ("face colour ints", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2 255 0 0\n"),
             ("ndim 3", "nOFF\n3\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n"),
             (
                 "comments everywhere",
                 "# head\nOFF # keyword\n# counts next\n3 1 0 # counts\n# vertices\n0 0 0 # a\n\n1 0 0\n#\n0 1 0\n# faces\n3 0 1 2 # f\n# end",
             ),
-            (
-                "tabs and no final newline",
-                "OFF\n3\t1\t0\n0\t0\t0\n1 0 0\n0 1 0\n3\t0 1 2",
-            ),
+            ("tabs and no final newline", "OFF\n3\t1\t0\n0\t0\t0\n1 0 0\n0 1 0\n3\t0 1 2"),
             ("bom", "\u{feff}OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n"),
-            (
-                "face wrapped over lines",
-                "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0\n1\n2\n",
-            ),
-            (
-                "exponents",
-                "OFF\n3 1 0\n0e0 0 0\n1.0E+00 0 0\n0 1e-0 0\n3 0 1 2\n",
-            ),
+            ("face wrapped over lines", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0\n1\n2\n"),
+            ("exponents", "OFF\n3 1 0\n0e0 0 0\n1.0E+00 0 0\n0 1e-0 0\n3 0 1 2\n"),
         ];
         for (name, src) in variants {
             let mesh = parse(src.as_bytes()).unwrap_or_else(|e| panic!("{name}: {e}"));
@@ -394,10 +360,7 @@ mod tests {
             "line 6: expected a vertex index of face 0, found `-1`"
         );
         assert_eq!(err("OFF\n3 0 0\n0 0 0\n1 0 0\n0 1 0\n"), "no faces");
-        assert_eq!(
-            err("OFF\n"),
-            "line 2: file ends early, the vertex count is missing"
-        );
+        assert_eq!(err("OFF\n"), "line 2: file ends early, the vertex count is missing");
         assert_eq!(err("# nothing\n"), "empty file");
     }
 

@@ -117,31 +117,19 @@ impl Scalar {
 #[inline]
 fn read_u16(b: &[u8], big: bool) -> u16 {
     let a = [b[0], b[1]];
-    if big {
-        u16::from_be_bytes(a)
-    } else {
-        u16::from_le_bytes(a)
-    }
+    if big { u16::from_be_bytes(a) } else { u16::from_le_bytes(a) }
 }
 
 #[inline]
 fn read_u32(b: &[u8], big: bool) -> u32 {
     let a = [b[0], b[1], b[2], b[3]];
-    if big {
-        u32::from_be_bytes(a)
-    } else {
-        u32::from_le_bytes(a)
-    }
+    if big { u32::from_be_bytes(a) } else { u32::from_le_bytes(a) }
 }
 
 #[inline]
 fn read_u64(b: &[u8], big: bool) -> u64 {
     let a = [b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]];
-    if big {
-        u64::from_be_bytes(a)
-    } else {
-        u64::from_le_bytes(a)
-    }
+    if big { u64::from_be_bytes(a) } else { u64::from_le_bytes(a) }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -239,12 +227,7 @@ impl Header {
                         at,
                         message: format!("expected an element count, found {}", show(count_tok)),
                     })?;
-                    elements.push(Element {
-                        name,
-                        count,
-                        properties: Vec::new(),
-                        line,
-                    });
+                    elements.push(Element { name, count, properties: Vec::new(), line });
                 }
                 b"property" => {
                     let ty = word("type")?;
@@ -335,10 +318,8 @@ impl Plan {
         let Some(face) = elements.iter().position(|e| e.name == b"face") else {
             return Err(ParseError::NoFaces);
         };
-        let mut roles: Vec<Vec<Role>> = elements
-            .iter()
-            .map(|e| vec![Role::Skip; e.properties.len()])
-            .collect();
+        let mut roles: Vec<Vec<Role>> =
+            elements.iter().map(|e| vec![Role::Skip; e.properties.len()]).collect();
         for (axis, name) in [b"x", b"y", b"z"].into_iter().enumerate() {
             let e = &elements[vertex];
             let Some(k) = e.properties.iter().position(|p| p.name == name) else {
@@ -414,26 +395,16 @@ impl Plan {
         if elements[face].count == 0 {
             return Err(ParseError::NoFaces);
         }
-        Ok(Plan {
-            vertex,
-            vertex_count: vertex_count as usize,
-            roles,
-        })
+        Ok(Plan { vertex, vertex_count: vertex_count as usize, roles })
     }
 }
 
 fn truncated(at: Location, e: &Element, i: u64) -> ParseError {
-    ParseError::Truncated {
-        at,
-        message: format!("in {} {i} of {}", e.display_name(), e.count),
-    }
+    ParseError::Truncated { at, message: format!("in {} {i} of {}", e.display_name(), e.count) }
 }
 
 fn too_few_corners(at: Location, i: u64, n: i64) -> ParseError {
-    ParseError::Malformed {
-        at,
-        message: format!("face {i} has {n} vertices, at least 3 needed"),
-    }
+    ParseError::Malformed { at, message: format!("face {i} has {n} vertices, at least 3 needed") }
 }
 
 /// A reservation for `count` records that no file of `available` bytes can make huge.
@@ -460,9 +431,8 @@ fn read_ascii(bytes: &[u8], header: &Header, plan: &Plan) -> Result<TriMesh, Par
             t.skip_space(false);
             let record_line = t.line;
             for (p, &role) in e.properties.iter().zip(roles) {
-                let tok = t
-                    .token(false)
-                    .ok_or_else(|| truncated(Location::Line(record_line), e, i))?;
+                let tok =
+                    t.token(false).ok_or_else(|| truncated(Location::Line(record_line), e, i))?;
                 match (p.kind, role) {
                     (Kind::Scalar(_), Role::Coordinate(axis)) => {
                         xyz[axis] = parse_f64(tok).ok_or_else(|| ParseError::Malformed {
@@ -669,11 +639,7 @@ mod tests {
 
     /// A binary PLY of one triangle with float vertices and a `uchar int` face list.
     fn triangle_binary(big: bool, xyz: [[f32; 3]; 3], face: &[i32]) -> Vec<u8> {
-        let order = if big {
-            "binary_big_endian"
-        } else {
-            "binary_little_endian"
-        };
+        let order = if big { "binary_big_endian" } else { "binary_little_endian" };
         let mut out = format!(
             "ply\nformat {order} 1.0\nelement vertex 3\nproperty float x\nproperty float y\n\
              property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n"
@@ -681,20 +647,12 @@ mod tests {
         .into_bytes();
         for p in xyz {
             for c in p {
-                out.extend_from_slice(&if big {
-                    c.to_be_bytes()
-                } else {
-                    c.to_le_bytes()
-                });
+                out.extend_from_slice(&if big { c.to_be_bytes() } else { c.to_le_bytes() });
             }
         }
         out.push(face.len() as u8);
         for &i in face {
-            out.extend_from_slice(&if big {
-                i.to_be_bytes()
-            } else {
-                i.to_le_bytes()
-            });
+            out.extend_from_slice(&if big { i.to_be_bytes() } else { i.to_le_bytes() });
         }
         out
     }
@@ -747,22 +705,13 @@ mod tests {
     #[test]
     fn cube_encodings_agree() {
         let ascii = canonical(&parse(CUBE_PLY_ASCII.as_bytes()).expect("valid"));
-        assert_eq!(
-            canonical(&parse(&cube_ply_binary(false)).expect("valid")),
-            ascii
-        );
-        assert_eq!(
-            canonical(&parse(&cube_ply_binary(true)).expect("valid")),
-            ascii
-        );
+        assert_eq!(canonical(&parse(&cube_ply_binary(false)).expect("valid")), ascii);
+        assert_eq!(canonical(&parse(&cube_ply_binary(true)).expect("valid")), ascii);
     }
 
     #[test]
     fn header_errors() {
-        assert_eq!(
-            err(b"solid x\n"),
-            "line 1: expected the `ply` magic line, found `solid`"
-        );
+        assert_eq!(err(b"solid x\n"), "line 1: expected the `ply` magic line, found `solid`");
         assert_eq!(
             err(b"ply\nformat ascii 1.0\nelement vertex 3\n"),
             "line 4: file ends early, the header has no `end_header` line"
@@ -796,13 +745,7 @@ mod tests {
             "line 3: 1 `vertex` element declared, more than the 0 bytes that follow can hold"
         );
         assert_eq!(
-            err(&[
-                XY,
-                b"property float z\n",
-                FACE,
-                b"end_header\n0 0 0\n3 0 0\n"
-            ]
-            .concat()),
+            err(&[XY, b"property float z\n", FACE, b"end_header\n0 0 0\n3 0 0\n"].concat()),
             "line 11: file ends early, in face 0 of 1"
         );
         assert_eq!(
@@ -833,38 +776,23 @@ mod tests {
         // A huge element with no properties costs nothing and is not bounded; a huge list count
         // is caught when read.
         let mut src = triangle_binary(false, TRI, &[0, 1, 2]);
-        let at = src
-            .windows(10)
-            .position(|w| w == b"end_header")
-            .expect("header");
-        src.splice(
-            at..at,
-            b"element nothing 18446744073709551615\n".iter().copied(),
-        );
+        let at = src.windows(10).position(|w| w == b"end_header").expect("header");
+        src.splice(at..at, b"element nothing 18446744073709551615\n".iter().copied());
         assert_eq!(parse(&src).expect("valid").faces.len(), 1);
         let mut src = triangle_binary(false, TRI, &[0, 1, 2]);
         let n = src.len() - 13;
         src[n] = 255;
-        assert_eq!(
-            err(&src),
-            format!("byte {n}: file ends early, in face 0 of 1")
-        );
+        assert_eq!(err(&src), format!("byte {n}: file ends early, in face 0 of 1"));
     }
 
     #[test]
     fn data_errors() {
         let src = triangle_binary(false, TRI, &[0, 1, 3]);
         let at = src.len() - 4;
-        assert_eq!(
-            err(&src),
-            format!("byte {at}: vertex index 3 is out of range for 3 vertices")
-        );
+        assert_eq!(err(&src), format!("byte {at}: vertex index 3 is out of range for 3 vertices"));
         let src = triangle_binary(true, TRI, &[0, -1, 2]);
         let at = src.len() - 8;
-        assert_eq!(
-            err(&src),
-            format!("byte {at}: vertex index -1 is out of range for 3 vertices")
-        );
+        assert_eq!(err(&src), format!("byte {at}: vertex index -1 is out of range for 3 vertices"));
         assert_eq!(
             err(&triangle_binary(false, TRI, &[0, 1])),
             format!(
@@ -875,10 +803,7 @@ mod tests {
         let nan = [[0.0, 0.0, 0.0], [1.0, f32::NAN, 0.0], [0.0, 1.0, 0.0]];
         let src = triangle_binary(false, nan, &[0, 1, 2]);
         let body = src.len() - 13 - 36;
-        assert_eq!(
-            err(&src),
-            format!("byte {}: vertex 1 has a non-finite coordinate", body + 12)
-        );
+        assert_eq!(err(&src), format!("byte {}: vertex 1 has a non-finite coordinate", body + 12));
         let src = triangle_binary(false, TRI, &[0, 1, 2]);
         let cut = &src[..src.len() - 20];
         assert_eq!(
@@ -886,10 +811,7 @@ mod tests {
             "line 3: 3 `vertex` elements declared, more than the 29 bytes that follow can hold"
         );
         let cut = &src[..src.len() - 10];
-        assert_eq!(
-            err(cut),
-            format!("byte {}: file ends early, in face 0 of 1", src.len() - 13)
-        );
+        assert_eq!(err(cut), format!("byte {}: file ends early, in face 0 of 1", src.len() - 13));
 
         let ascii = |body: &str| {
             let s = format!(

@@ -32,10 +32,7 @@ pub fn parse(bytes: &[u8]) -> Result<TriMesh, ParseError> {
     if bytes.iter().all(|&b| b.is_ascii_whitespace()) {
         return Err(ParseError::Empty);
     }
-    let start = bytes
-        .iter()
-        .position(|b| !b.is_ascii_whitespace())
-        .unwrap_or(0);
+    let start = bytes.iter().position(|b| !b.is_ascii_whitespace()).unwrap_or(0);
     let rest = &bytes[start..];
     let says_solid = rest.len() >= 5
         && rest[..5].eq_ignore_ascii_case(b"solid")
@@ -117,21 +114,10 @@ fn parse_binary(bytes: &[u8]) -> Result<TriMesh, ParseError> {
         for k in 0..3 {
             let c = |j: usize| {
                 let o = 12 + 12 * k + 4 * j;
-                f64::from(f32::from_le_bytes([
-                    rec[o],
-                    rec[o + 1],
-                    rec[o + 2],
-                    rec[o + 3],
-                ]))
+                f64::from(f32::from_le_bytes([rec[o], rec[o + 1], rec[o + 2], rec[o + 3]]))
             };
             let v = vertices.len();
-            vertices.push(point(
-                c(0),
-                c(1),
-                c(2),
-                v,
-                Location::Byte(at + 12 + 12 * k),
-            )?);
+            vertices.push(point(c(0), c(1), c(2), v, Location::Byte(at + 12 + 12 * k))?);
         }
         let v = (3 * t) as u32;
         faces.push([v, v + 1, v + 2]);
@@ -149,10 +135,7 @@ fn parse_ascii(bytes: &[u8]) -> Result<TriMesh, ParseError> {
             at: t.at(),
             message: format!("expected {expected}, found {}", show(tok)),
         },
-        None => ParseError::Truncated {
-            at: t.at(),
-            message: format!("expected {expected}"),
-        },
+        None => ParseError::Truncated { at: t.at(), message: format!("expected {expected}") },
     };
     let mut tok = t.token(false);
     match tok {
@@ -301,15 +284,9 @@ mod tests {
             "line 3: facet has 2 vertices, at least 3 needed"
         );
         let cut = format!("solid x\n{FACET}");
-        assert_eq!(
-            err(cut.as_bytes()),
-            "line 9: file ends early, expected `facet` or `endsolid`"
-        );
+        assert_eq!(err(cut.as_bytes()), "line 9: file ends early, expected `facet` or `endsolid`");
         assert_eq!(err(b"solid x\nendsolid x\n"), "no faces");
-        assert_eq!(
-            err(b"solid x\nfoo\n"),
-            "line 2: expected `facet` or `endsolid`, found `foo`"
-        );
+        assert_eq!(err(b"solid x\nfoo\n"), "line 2: expected `facet` or `endsolid`, found `foo`");
 
         let good = cube_stl_binary(b"binary");
         assert_eq!(
