@@ -10,7 +10,8 @@ use std::time::Instant;
 
 use dexnet::grasp::antipodal;
 use dexnet::mesh::{import, preprocess};
-use dexnet::pipeline::build::{self, BuildOptions};
+use dexnet::pipeline::options::{BuildOptions, object_rng};
+use dexnet::pipeline::stages::{grasps, quality};
 use dexnet::sdf;
 
 fn main() {
@@ -44,12 +45,17 @@ fn main() {
             let grid = sdf::compute(&can.mesh, &opts.sdf).unwrap();
             let t1 = Instant::now();
             let view = grid.view();
-            let mut rng = build::object_rng(0, &[0; 32], "grasps", 0);
+            let mut rng = object_rng(0, &[0; 32], "grasps", 0);
             let sampled =
                 antipodal::sample(&can.mesh, &view, &opts.gripper, &opts.sampler, &mut rng);
             let t2 = Instant::now();
-            let set = build::grasp_set_record(&sampled, build::grasp_params_record(&opts), [0; 32]);
-            let q = build::label_grasps(&view, &set, build::torque_scale(&can.mesh), &opts);
+            let set = grasps::grasp_set_record(&sampled, grasps::params(&opts), [0; 32]);
+            let q = quality::label_grasps(
+                &view,
+                &set,
+                quality::torque_scale(&can.mesh),
+                &quality::params(&opts),
+            );
             std::hint::black_box(&q);
             let t3 = Instant::now();
             (

@@ -14,10 +14,11 @@ use std::time::Instant;
 
 use dexnet::grasp::antipodal;
 use dexnet::mesh::{import, preprocess};
-use dexnet::pipeline::build::{self, BuildOptions};
+use dexnet::pipeline::options::{BuildOptions, object_rng};
 use dexnet::pipeline::plan::{self, ClosureReward};
+use dexnet::pipeline::stages::{features, grasps, quality};
+use dexnet::planner::ArmModel;
 use dexnet::planner::Policy;
-use dexnet::planner::bandit::ArmModel;
 use dexnet::planner::kernel::{Bandwidths, ObjectFeatures, PriorObject};
 use dexnet::sdf;
 
@@ -64,19 +65,17 @@ fn main() {
             let can = preprocess::canonicalize(&mesh, true).unwrap();
             let grid = sdf::compute(&can.mesh, &opts.sdf).unwrap();
             let view = grid.view();
-            let mut rng = build::object_rng(0, &[0; 32], "grasps", 0);
+            let mut rng = object_rng(0, &[0; 32], "grasps", 0);
             let sampled =
                 antipodal::sample(&can.mesh, &view, &opts.gripper, &opts.sampler, &mut rng);
-            let mut set =
-                build::grasp_set_record(&sampled, build::grasp_params_record(&opts), [0; 32]);
-            set.quality =
-                Some(build::label_grasps(&view, &set, build::torque_scale(&can.mesh), &opts));
-            let f = dexnet::pipeline::features::feature_set(
+            let mut set = grasps::grasp_set_record(&sampled, grasps::params(&opts), [0; 32]);
+            set.quality = Some(quality::label_grasps(
                 &view,
-                &set.grasps,
-                [0; 32],
-                &opts.features,
-            );
+                &set,
+                quality::torque_scale(&can.mesh),
+                &quality::params(&opts),
+            ));
+            let f = features::feature_set(&view, &set.grasps, [0; 32], &opts.features);
             // No CNN here: the shape term compares a constant, so it does not weigh in.
             let features = ObjectFeatures {
                 embedding: vec![0.0; 100],
@@ -86,7 +85,7 @@ fn main() {
                 ),
             };
             let name = path.strip_prefix(&root).unwrap_or(path).display().to_string();
-            Obj { name, grid, set, features, torque: build::torque_scale(&can.mesh) }
+            Obj { name, grid, set, features, torque: quality::torque_scale(&can.mesh) }
         })
         .collect();
     println!(

@@ -11,7 +11,8 @@ use std::process::Command;
 use std::time::Instant;
 
 use dexnet::math::Point3;
-use dexnet::pipeline::{self, Quiet, build, discover::Layout, import};
+use dexnet::pipeline::options::BuildOptions;
+use dexnet::pipeline::{self, Quiet, discover::Layout, import};
 use dexnet::store::{Access, Store};
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -34,7 +35,7 @@ fn main() {
         };
         let meshes = root.join("fixtures/meshes");
         import::run(&store, &[meshes], &opts, &Quiet).unwrap();
-        let b = build::BuildOptions { stages: vec![build::Stage::Sdf], ..Default::default() };
+        let b = BuildOptions { stages: Some(vec!["sdf".into()]), ..Default::default() };
         pipeline::build::run(&store, &b, &Quiet).unwrap();
     }
     let store = Store::open(&db, Access::Read).unwrap();

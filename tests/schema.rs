@@ -271,7 +271,7 @@ fn make_v1_db(path: &Path) {
         dexnet::pipeline::import::run(&store, &paths, &opts, &dexnet::pipeline::Quiet).unwrap();
     assert_eq!(rep.failed, vec![]);
     // Every table gets records, cheaply.
-    let mut b = dexnet::pipeline::build::BuildOptions::default();
+    let mut b = dexnet::pipeline::options::BuildOptions::default();
     b.sdf.dim = 24;
     b.sampler.num_grasps = 5;
     b.quality.samples = 10;

@@ -8,8 +8,10 @@ use serde_json::json;
 
 use crate::grasp::Gripper;
 use crate::grasp::antipodal::SamplerParams;
-use crate::pipeline::build::{self, BuildOptions, Stage};
+use crate::pipeline::build;
+use crate::pipeline::options::{BuildOptions, QualityOptions};
 use crate::pipeline::shard::{self, Shard};
+use crate::pipeline::stages;
 use crate::sdf::SdfParams;
 use crate::store::{Access, Store};
 
@@ -19,8 +21,8 @@ pub struct Args {
     #[arg(long, short = 'j')]
     jobs: Option<usize>,
     /// Stages to run, comma-separated (default: all).
-    #[arg(long, value_delimiter = ',', value_enum)]
-    stages: Vec<StageArg>,
+    #[arg(long, value_delimiter = ',', value_parser = clap::builder::PossibleValuesParser::new(stages::names()))]
+    stages: Vec<String>,
     /// SDF grid cells per axis.
     #[arg(long, default_value_t = SdfParams::default().dim)]
     sdf_dim: u32,
@@ -65,29 +67,6 @@ pub struct Args {
     json: bool,
 }
 
-#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-enum StageArg {
-    Sdf,
-    Grasps,
-    Quality,
-    Features,
-    Embedding,
-    Index,
-}
-
-impl From<StageArg> for Stage {
-    fn from(s: StageArg) -> Stage {
-        match s {
-            StageArg::Sdf => Stage::Sdf,
-            StageArg::Grasps => Stage::Grasps,
-            StageArg::Quality => Stage::Quality,
-            StageArg::Features => Stage::Features,
-            StageArg::Embedding => Stage::Embedding,
-            StageArg::Index => Stage::Index,
-        }
-    }
-}
-
 pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     if args.sdf_dim < 2 * args.sdf_padding + 3 {
         anyhow::bail!(
@@ -108,31 +87,13 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     let (store, shard_path) = match shard {
         None => (Store::open(db, Access::Write)?, None),
         Some(sh) => {
-            let out = args.shard_out.clone().unwrap_or_else(|| {
-                let stem = db
-                    .file_stem()
-                    .map(|s| s.to_string_lossy().into_owned())
-                    .unwrap_or_else(|| "dexnet".into());
-                db.with_file_name(format!("{stem}.shard-{}-of-{}.redb", sh.index, sh.count))
-            });
-            let dest =
-                if out.exists() { Store::open(&out, Access::Write)? } else { Store::create(&out)? };
-            if let Some(have) = dest.read()?.meta_str(shard::SHARD_KEY)?
-                && have != sh.to_string()
-            {
-                anyhow::bail!("{} is the shard file of share {have}, not {sh}", out.display());
-            }
-            let source = Store::open(db, Access::Read)?;
-            shard::fill_shard(&source, &dest, sh, &super::progress::Bar::new(args.json))?;
+            let out = args.shard_out.clone().unwrap_or_else(|| shard::default_shard_path(db, sh));
+            let dest = shard::open_shard(db, sh, &out, &super::progress::Bar::new(args.json))?;
             (dest, Some(out))
         }
     };
     let opts = BuildOptions {
-        stages: if args.stages.is_empty() {
-            Stage::ALL.to_vec()
-        } else {
-            args.stages.iter().map(|&s| s.into()).collect()
-        },
+        stages: (!args.stages.is_empty()).then(|| args.stages.clone()),
         sdf: SdfParams { dim: args.sdf_dim, padding: args.sdf_padding },
         gripper: Gripper { max_width: args.gripper_width },
         sampler: SamplerParams {
@@ -140,10 +101,7 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
             friction: args.friction,
             ..SamplerParams::default()
         },
-        quality: crate::pipeline::build::QualityOptions {
-            samples: args.samples,
-            ..Default::default()
-        },
+        quality: QualityOptions { samples: args.samples, ..Default::default() },
         features: Default::default(),
         model: args.model.clone(),
         refit_pca: args.refit_pca,
@@ -174,15 +132,18 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         let stages: Vec<_> = report
             .stages
             .iter()
-            .map(|(s, done, current)| json!({"stage": s.name(), "computed": done, "up_to_date": current}))
+            .map(|c| json!({"stage": c.stage, "computed": c.computed, "up_to_date": c.up_to_date, "waiting": c.waiting}))
             .collect();
         let failed: Vec<_> = report
             .failed
             .iter()
-            .map(|f| json!({"key": f.key, "stage": f.stage.name(), "error": f.error}))
+            .map(|f| json!({"key": f.key, "stage": f.stage, "error": f.error.to_string()}))
             .collect();
-        let errors: Vec<_> =
-            report.errors.iter().map(|(s, e)| json!({"stage": s.name(), "error": e})).collect();
+        let errors: Vec<_> = report
+            .errors
+            .iter()
+            .map(|(s, e)| json!({"stage": s, "error": e.to_string()}))
+            .collect();
         let mut doc =
             json!({"stages": stages, "failed": failed, "errors": errors, "seconds": seconds});
         if let Some(p) = &shard_path {
@@ -191,14 +152,24 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         super::output::json(&doc)?;
     } else {
         for f in &report.failed {
-            eprintln!("dexnet: {} failed for {}: {}", f.stage.name(), f.key, f.error);
+            eprintln!("dexnet: {} failed for {}: {}", f.stage, f.key, f.error);
         }
         for (s, e) in &report.errors {
-            eprintln!("dexnet: the {} stage did not run: {e}", s.name());
+            eprintln!("dexnet: the {s} stage did not run: {e}");
         }
         let mut t = String::new();
-        for (s, done, current) in &report.stages {
-            t.push_str(&format!("{}: computed {done}, already up to date {current}\n", s.name()));
+        for c in &report.stages {
+            t.push_str(&format!(
+                "{}: computed {}, already up to date {}{}\n",
+                c.stage,
+                c.computed,
+                c.up_to_date,
+                if c.waiting > 0 {
+                    format!(", waiting for inputs {}", c.waiting)
+                } else {
+                    String::new()
+                }
+            ));
         }
         t.push_str(&format!("{} failed, {seconds:.1} s\n", report.failed.len()));
         if let Some(p) = &shard_path {

@@ -31,14 +31,18 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         }
         Err(e @ (StoreError::Missing { .. } | StoreError::Busy { .. })) => return Err(e.into()),
         Err(StoreError::Damaged { path, detail }) => check::CheckReport {
+            stale: Vec::new(),
             objects: 0,
             problems: vec![format!("{} cannot be opened: {detail}", path.display())],
         },
-        Err(e) => check::CheckReport { objects: 0, problems: vec![e.to_string()] },
+        Err(e) => {
+            check::CheckReport { objects: 0, problems: vec![e.to_string()], stale: Vec::new() }
+        }
     };
     if args.json {
-        let mut doc =
-            json!({"ok": report.ok(), "objects": report.objects, "problems": report.problems});
+        let stale: serde_json::Map<String, serde_json::Value> =
+            report.stale.iter().map(|(s, n)| (s.to_string(), json!(n))).collect();
+        let mut doc = json!({"ok": report.ok(), "objects": report.objects, "problems": report.problems, "stale": stale});
         if let Some(d) = &digest {
             doc["digest"] = json!(d);
         }
@@ -47,6 +51,9 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         let mut t = String::new();
         for p in &report.problems {
             t.push_str(&format!("problem: {p}\n"));
+        }
+        for (stage, n) in &report.stale {
+            t.push_str(&format!("stale: {n} {stage} records were made with other parameters or inputs than the database's; `dexnet build` recomputes them\n"));
         }
         t.push_str(&format!(
             "{}: {} objects, {} problems\n",

@@ -19,34 +19,30 @@ pub struct Args {
 
 pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     let target = Store::open(db, Access::Write)?;
-    let mut rows = Vec::new();
+    let rep = shard::merge_all(&target, &args.shards)?;
     let mut text = String::new();
-    let mut changed = false;
-    for path in &args.shards {
-        let shard = Store::open(path, Access::Read)?;
-        let rep = shard::merge(&target, &shard, path)?;
-        changed |= rep.added + rep.updated > 0;
+    let mut rows = Vec::new();
+    for (path, r) in &rep.shards {
         text.push_str(&format!(
             "{}: added {}, updated {}, unchanged {}\n",
             path.display(),
-            rep.added,
-            rep.updated,
-            rep.unchanged
+            r.added,
+            r.updated,
+            r.unchanged
         ));
-        rows.push(json!({"shard": path.display().to_string(), "added": rep.added, "updated": rep.updated, "unchanged": rep.unchanged}));
+        rows.push(json!({"shard": path.display().to_string(), "added": r.added, "updated": r.updated, "unchanged": r.unchanged}));
     }
-    // Shards leave the PCA and the index to the merged database: one fit over every object, as
-    // a single-machine build makes (merge all shards in one command to get exactly its records).
-    let mut index = json!(null);
-    if changed && target.read()?.meta_str(shard::SHARD_KEY)?.is_none() {
-        let r = crate::pipeline::index::refresh_store(&target, false)?;
-        text.push_str(&format!(
-            "index: {} objects{}\n",
-            r.indexed,
-            if r.fitted { ", PCA fitted" } else { "" }
-        ));
-        index = json!({"indexed": r.indexed, "fitted": r.fitted});
-    }
+    let index = match &rep.index {
+        Some(r) => {
+            text.push_str(&format!(
+                "index: {} objects{}\n",
+                r.indexed,
+                if r.fitted { ", PCA fitted" } else { "" }
+            ));
+            json!({"indexed": r.indexed, "fitted": r.fitted})
+        }
+        None => json!(null),
+    };
     if args.json {
         super::output::json(&json!({ "merged": rows, "index": index }))?;
     } else {

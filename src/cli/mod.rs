@@ -9,7 +9,6 @@ mod import;
 mod init;
 mod ls;
 mod merge;
-mod meshfile;
 mod migrate;
 mod output;
 mod plan;

@@ -4,12 +4,10 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, anyhow, bail};
+use anyhow::bail;
 use serde_json::json;
 
-use crate::embed::Embedder;
-use crate::pipeline::embed::ModelSource;
-use crate::pipeline::index::{QueryError, Similarity};
+use crate::pipeline::similar::{self, Query};
 use crate::store::{Access, Store};
 
 #[derive(clap::Args, Debug)]
@@ -37,51 +35,22 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     }
     let store = Store::open(db, Access::Read)?;
     let r = store.read()?;
-    let dbs = db.display().to_string();
-    let sim = Similarity::load(&r, &dbs)?;
-    let (query, vector, exclude) = match (&args.key, &args.mesh) {
-        (Some(key), _) => {
-            if r.object(key)?.is_none() {
-                return Err(QueryError::NoObject { key: key.clone(), db: dbs }.into());
-            }
-            let v = sim
-                .embedding_of(key)
-                .ok_or_else(|| QueryError::NotIndexed { key: key.clone() })?
-                .to_vec();
-            (key.clone(), v, Some(key.as_str()))
-        }
-        (None, Some(path)) => {
-            let mesh = super::meshfile::canonical_mesh(path, args.scanned)?;
-            let source = ModelSource::of_database(&r)?;
-            if source.id != sim.record.model_id {
-                bail!(
-                    "the similarity index of {dbs} was made with model {}, but the database's model is now {}: run `dexnet build`",
-                    sim.record.model_id,
-                    source.id
-                );
-            }
-            let mut embedder = Embedder::new(source.open()?);
-            let pooled = embedder
-                .pooled_features(&mesh)
-                .with_context(|| format!("cannot embed {}", path.display()))?;
-            let v = sim
-                .pca
-                .project(&pooled)
-                .map_err(|e| anyhow!("cannot project {}: {e}", path.display()))?;
-            (path.display().to_string(), v, None)
-        }
+    let query = match (&args.key, &args.mesh) {
+        (Some(key), _) => Query::Key(key),
+        (None, Some(path)) => Query::File { path, scanned: args.scanned },
         (None, None) => unreachable!("clap requires KEY or --mesh"),
     };
-    let neighbors = sim.nearest(&r, &vector, args.k, exclude)?;
+    let res = similar::similar(&r, &db.display().to_string(), query, args.k)?;
     if args.json {
-        let rows: Vec<_> = neighbors
+        let rows: Vec<_> = res
+            .neighbors
             .iter()
             .map(|n| json!({"key": n.key, "category": n.category, "distance": n.distance}))
             .collect();
-        super::output::json(&json!({"query": query, "neighbors": rows}))?;
+        super::output::json(&json!({"query": res.query, "neighbors": rows}))?;
     } else {
-        let mut t = format!("nearest to {query}:\n");
-        for (i, n) in neighbors.iter().enumerate() {
+        let mut t = format!("nearest to {}:\n", res.query);
+        for (i, n) in res.neighbors.iter().enumerate() {
             t.push_str(&format!(
                 "{:>3}  {:<40} {:<16} {:.4}\n",
                 i + 1,

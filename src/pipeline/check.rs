@@ -3,6 +3,8 @@
 
 use std::collections::BTreeSet;
 
+use super::build::BUILD_PARAMS_KEY;
+use super::stages::STAGES;
 use crate::store::{ReadTx, SCHEMA_VERSION, StoreError};
 
 /// The outcome of a check.
@@ -10,6 +12,8 @@ use crate::store::{ReadTx, SCHEMA_VERSION, StoreError};
 pub struct CheckReport {
     pub objects: u64,
     pub problems: Vec<String>,
+    /// Per stage, records a build with the recorded parameters would recompute (not damage).
+    pub stale: Vec<(&'static str, usize)>,
 }
 
 impl CheckReport {
@@ -66,37 +70,29 @@ pub fn run(r: &ReadTx) -> Result<CheckReport, StoreError> {
     for k in mesh_keys.difference(&object_keys) {
         rep.problems.push(format!("mesh {k} belongs to no object"));
     }
+    // Every stage's records against the objects and the database's recorded build parameters,
+    // from the stage registry (`Stage::stored`, `Stage::params`).
+    let declared: Option<serde_json::Value> =
+        r.meta_str(BUILD_PARAMS_KEY)?.and_then(|s| serde_json::from_str(&s).ok());
+    for stage in STAGES {
+        let c = stage.cross_check(r, declared.as_ref().and_then(|d| d.get(stage.name())))?;
+        rep.problems.extend(c.problems);
+        if c.stale > 0 {
+            rep.stale.push((stage.name(), c.stale));
+        }
+    }
+    // What the records hold, table by table (damaged records were reported above).
     let sdfs = r.sdfs()?;
     for key in sdfs.keys()? {
         let Some(guard) = sdfs.get(&key)? else { continue };
-        match (guard.record(), r.object(&key)) {
-            (Err(e), _) => rep.problems.push(e.to_string()),
-            (Ok(_), Ok(None)) => rep.problems.push(format!("sdf {key} belongs to no object")),
-            (Ok(g), Ok(Some(o))) if g.content_hash != o.content_hash => rep
-                .problems
-                .push(format!("sdf {key} was computed from another version of the object")),
-            (Ok(g), _) if g.values.iter().any(|v| !v.to_native().is_finite()) => {
-                rep.problems.push(format!("sdf {key} holds a value that is not finite"))
-            }
-            _ => {}
+        if let Ok(g) = guard.record()
+            && g.values.iter().any(|v| !v.to_native().is_finite())
+        {
+            rep.problems.push(format!("sdf {key} holds a value that is not finite"));
         }
     }
     for key in r.grasp_keys()? {
-        let set = match r.grasps(&key) {
-            Ok(Some(set)) => set,
-            Ok(None) => continue,
-            Err(e) => {
-                rep.problems.push(e.to_string());
-                continue;
-            }
-        };
-        match r.object(&key) {
-            Ok(None) => rep.problems.push(format!("grasps {key} belong to no object")),
-            Ok(Some(o)) if o.content_hash != set.content_hash => rep
-                .problems
-                .push(format!("grasps {key} were sampled from another version of the object")),
-            _ => {}
-        }
+        let Ok(Some(set)) = r.grasps(&key) else { continue };
         if set.grasps.iter().enumerate().any(|(i, g)| g.id as usize != i) {
             rep.problems.push(format!("grasps {key}: ids are not 0..{}", set.grasps.len()));
         }
@@ -135,32 +131,15 @@ pub fn run(r: &ReadTx) -> Result<CheckReport, StoreError> {
             }
         }
     }
+    // A damaged record shared by two stages (grasps and their labels) is reported once.
+    let mut seen = BTreeSet::new();
+    rep.problems.retain(|p| seen.insert(p.clone()));
     Ok(rep)
 }
 
 fn check_features(r: &ReadTx, rep: &mut CheckReport) -> Result<(), StoreError> {
     for key in r.feature_keys()? {
-        let f = match r.features(&key) {
-            Ok(Some(f)) => f,
-            Ok(None) => continue,
-            Err(e) => {
-                rep.problems.push(e.to_string());
-                continue;
-            }
-        };
-        match (r.object(&key), r.grasps(&key)) {
-            (Ok(None), _) => rep.problems.push(format!("features {key} belong to no object")),
-            (Ok(Some(o)), _) if o.content_hash != f.content_hash => rep
-                .problems
-                .push(format!("features {key} were computed from another version of the object")),
-            (_, Ok(Some(set))) if super::features::grasps_hash(&set.grasps) != f.grasps_hash => rep
-                .problems
-                .push(format!("features {key} describe other grasps than the stored ones")),
-            (_, Ok(None)) => {
-                rep.problems.push(format!("features {key} exist but the object has no grasps"))
-            }
-            _ => {}
-        }
+        let Ok(Some(f)) = r.features(&key) else { continue };
         if f.values.iter().any(|v| !v.is_finite()) {
             rep.problems.push(format!("features {key} hold a value that is not finite"));
         }
@@ -168,7 +147,7 @@ fn check_features(r: &ReadTx, rep: &mut CheckReport) -> Result<(), StoreError> {
     Ok(())
 }
 
-/// Embeddings against their objects, and the similarity index against the embeddings: every
+/// Embeddings' values, and the similarity index against the embeddings: every
 /// indexed vector is its object's stored embedding, bit for bit, under the index's PCA, and every
 /// embedding projected with that PCA is indexed.
 fn check_similarity(r: &ReadTx, rep: &mut CheckReport) -> Result<(), StoreError> {
@@ -181,20 +160,7 @@ fn check_similarity(r: &ReadTx, rep: &mut CheckReport) -> Result<(), StoreError>
     };
     let mut projected = BTreeSet::new();
     for (key, e) in r.embeddings()? {
-        let e = match e {
-            Ok(e) => e,
-            Err(err) => {
-                rep.problems.push(err.to_string());
-                continue;
-            }
-        };
-        match r.object(&key) {
-            Ok(None) => rep.problems.push(format!("embedding {key} belongs to no object")),
-            Ok(Some(o)) if o.content_hash != e.content_hash => rep
-                .problems
-                .push(format!("embedding {key} was computed from another version of the object")),
-            _ => {}
-        }
+        let Ok(e) = e else { continue };
         if e.pooled.iter().chain(&e.embedding).any(|v| !v.is_finite()) {
             rep.problems.push(format!("embedding {key} holds a value that is not finite"));
         }

@@ -12,10 +12,10 @@ use std::sync::Arc;
 use rayon::prelude::*;
 
 use super::Progress;
-use super::index::Similarity;
 use super::plan::{self, PlanObject, PlanSetupError, run_rngs};
+use super::similar::Similarity;
+use crate::planner::ArmModel;
 use crate::planner::Policy;
-use crate::planner::bandit::ArmModel;
 use crate::planner::fit::{FitOptions, ValidationObject, fit_bandwidths};
 use crate::planner::kernel::Bandwidths;
 use crate::store::{ReadTx, Store};
@@ -206,9 +206,9 @@ pub fn fit_and_store(
     Ok(fit)
 }
 
-fn query_error(e: super::index::QueryError) -> PlanSetupError {
+fn query_error(e: super::similar::QueryError) -> PlanSetupError {
     match e {
-        super::index::QueryError::Store(s) => PlanSetupError::Store(s),
+        super::similar::QueryError::Store(s) => PlanSetupError::Store(s),
         other => PlanSetupError::Store(crate::store::StoreError::corrupt(
             "similarity",
             crate::store::tables::SIMILARITY_KEY,

@@ -71,15 +71,18 @@ pub fn run(
                     tx.put_object_encoded(&rec, &mesh)?;
                     // A replaced object leaves the similarity index in the same transaction.
                     if existing.contains_key(&rec.key) && tx.similarity()?.is_some() {
-                        let model = super::embed::ModelSource::of_database(&store.read()?)?;
-                        super::index::refresh(&mut tx, &model, false).map_err(|e| match e {
-                            super::index::IndexStageError::Store(e) => e,
-                            other => StoreError::corrupt(
-                                "similarity",
-                                crate::store::tables::SIMILARITY_KEY,
-                                other,
-                            ),
-                        })?;
+                        let model =
+                            super::stages::embedding::ModelSource::of_database(&store.read()?)?;
+                        super::stages::index::refresh(&mut tx, &model, false).map_err(
+                            |e| match e {
+                                super::stages::index::IndexStageError::Store(e) => e,
+                                other => StoreError::corrupt(
+                                    "similarity",
+                                    crate::store::tables::SIMILARITY_KEY,
+                                    other,
+                                ),
+                            },
+                        )?;
                     }
                     tx.commit()?;
                     report.imported.push(rec.key);

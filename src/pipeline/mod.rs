@@ -1,16 +1,20 @@
 //! Jobs over the store: each reads what it needs, calls the algorithms, commits every unit of
-//! work in its own transaction, and reports through [`Progress`]. Nothing here prints.
+//! work in its own transaction, and reports through [`Progress`]. Nothing here prints. The
+//! command line, the Python package and the web viewer call these jobs and nothing below them.
 
 pub mod build;
 pub mod check;
 pub mod discover;
-pub mod embed;
 pub mod experiment;
-pub mod features;
 pub mod import;
-pub mod index;
+pub mod meshfile;
+pub mod options;
 pub mod plan;
+pub mod remove;
 pub mod shard;
+pub mod similar;
+pub mod stage;
+pub mod stages;
 
 /// How a job tells its caller what it is doing. The cli turns this into a progress bar on a
 /// terminal and silence elsewhere.

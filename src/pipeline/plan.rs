@@ -8,12 +8,12 @@ use std::sync::Arc;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use super::build::object_rng;
-use super::index::Similarity;
+use super::options::object_rng;
+use super::similar::Similarity;
 use crate::grasp::{Grasp, Gripper};
 use crate::math::{Point3, Vector3};
-use crate::planner::bandit::{ArmModel, Planner, Ranked};
 use crate::planner::kernel::{Bandwidths, GraspFeatures, ObjectFeatures, PriorObject};
+use crate::planner::{ArmModel, Planner, Ranked};
 use crate::planner::{PlanError, Policy, RewardSource};
 use crate::quality::WrenchParams;
 use crate::quality::robust::{self, RobustParams, Uncertainty};
@@ -40,6 +40,24 @@ pub enum PlanSetupError {
         "the stored bandwidths are unreadable ({0}); run `dexnet experiment` to fit them again"
     )]
     Bandwidths(String),
+    #[error(transparent)]
+    Embed(#[from] super::similar::EmbedFileError),
+    #[error(transparent)]
+    File(#[from] super::meshfile::MeshFileError),
+    #[error("cannot compute the SDF of {key}: {source}")]
+    Sdf { key: String, source: crate::sdf::SdfError },
+    #[error(
+        "database {0} has no similarity index for priors: run `dexnet build`, or plan with --policy thompson"
+    )]
+    NoPriors(String),
+    #[error("no antipodal grasp candidates were found on {0}")]
+    NoCandidates(String),
+    #[error("object {0} has grasps but no SDF: run `dexnet build`")]
+    NoSdf(String),
+    #[error("the SDF of {key} is unusable: {source}")]
+    BadSdf { key: String, source: crate::sdf::SdfError },
+    #[error("--iterations must be at least 1")]
+    NoIterations,
 }
 
 /// Everything the planner needs of one stored object.
@@ -117,7 +135,7 @@ pub fn load_object(
         .filter(|s| s.content_hash == o.content_hash)
         .ok_or_else(|| PlanSetupError::Missing { key: key.to_string(), what: "grasps" })?;
     // Features of other grasps (resampled since) are not these grasps' features.
-    let hash = super::features::grasps_hash(&set.grasps);
+    let hash = super::stages::features::grasps_hash(&set.grasps);
     let feats = r.features(key)?.filter(|f| {
         f.content_hash == o.content_hash
             && f.valid.len() == set.grasps.len()
@@ -156,7 +174,7 @@ pub fn priors(
         return Ok(Vec::new());
     }
     let neighbors = sim.nearest_where(r, embedding, m, exclude, allow).map_err(|e| match e {
-        super::index::QueryError::Store(s) => PlanSetupError::Store(s),
+        super::similar::QueryError::Store(s) => PlanSetupError::Store(s),
         other => PlanSetupError::Store(StoreError::corrupt(
             "similarity",
             crate::store::tables::SIMILARITY_KEY,
@@ -195,7 +213,7 @@ pub fn robust_params(
     torque_scale: f64,
     gripper: Gripper,
 ) -> RobustParams {
-    let d = super::build::QualityOptions::default();
+    let d = super::options::QualityOptions::default();
     let (friction, facets, u, torque) = match q {
         Some(q) => (
             q.friction,
@@ -282,4 +300,229 @@ pub fn run_plan(
 /// A seeded generator for tests and tools that need one outside the object streams.
 pub fn seeded(seed: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(seed)
+}
+
+/// What `dexnet plan` plans on.
+#[derive(Clone, Copy, Debug)]
+pub enum Target<'a> {
+    /// A stored object: its stored grasps (sampled in memory when it has none).
+    Key(&'a str),
+    /// A mesh file, read as `import` would (`scanned` keeps its scale); the database gives priors.
+    File { path: &'a std::path::Path, scanned: bool },
+}
+
+/// One plan's settings.
+#[derive(Clone, Debug)]
+pub struct PlanRequest {
+    pub policy: Policy,
+    /// T: quality samples to draw.
+    pub iterations: usize,
+    /// M: nearest stored objects whose grasps give the priors.
+    pub neighbors: usize,
+    pub seed: u64,
+    /// Kernel bandwidths (default: those stored by `dexnet experiment`, else built-in defaults).
+    pub bandwidths: Option<Bandwidths>,
+    /// K: candidates to sample when the object has none stored (and for a file).
+    pub grasps: usize,
+}
+
+/// A plan's answer.
+#[derive(Debug)]
+pub struct PlanResult {
+    /// The key, or the file's path.
+    pub object: String,
+    pub policy: Policy,
+    pub iterations: usize,
+    pub candidates: Vec<GraspRecord>,
+    /// Stored P_F per candidate, when labelled.
+    pub stored_pf: Option<Vec<f64>>,
+    /// Every arm, best first by its 75% lower confidence bound.
+    pub ranked: Vec<Ranked>,
+    /// The prior objects used, nearest first, with their distance.
+    pub neighbors: Vec<(String, f32)>,
+    pub bandwidths: Bandwidths,
+    /// Wall time of the bandit itself.
+    pub seconds: f64,
+    /// For a file: `p_obj = obj_from_file * p_file`, mapping the canonical frame the grasps are
+    /// in back to the file's.
+    pub obj_from_file: Option<crate::math::Matrix4>,
+}
+
+/// Candidates computed in memory: the grid they were found on, and their planning inputs.
+struct Fresh {
+    grid: crate::sdf::SdfGrid,
+    object: PlanObject,
+    torque: f64,
+}
+
+/// SDF, antipodal grasps and features of `mesh`, none of it stored, with the build's defaults
+/// and the build's random streams (the same grasps a build with this seed would store).
+fn fresh(
+    mesh: &crate::mesh::TriMesh,
+    key: &str,
+    content_hash: [u8; 32],
+    k: usize,
+    seed: u64,
+    embedding: Vec<f32>,
+) -> Result<Fresh, PlanSetupError> {
+    let opts = super::options::BuildOptions {
+        sampler: crate::grasp::antipodal::SamplerParams {
+            num_grasps: k,
+            ..crate::grasp::antipodal::SamplerParams::default()
+        },
+        seed,
+        ..super::options::BuildOptions::default()
+    };
+    let grid = crate::sdf::compute(mesh, &opts.sdf)
+        .map_err(|source| PlanSetupError::Sdf { key: key.to_string(), source })?;
+    let view = grid.view();
+    let set = super::stages::grasps::sample(
+        mesh,
+        &view,
+        &super::stages::grasps::params(&opts),
+        content_hash,
+    );
+    let feats =
+        super::stages::features::feature_set(&view, &set.grasps, content_hash, &opts.features);
+    let features = ObjectFeatures {
+        embedding,
+        grasps: grasp_features(&set.grasps, Some((feats.values.as_slice(), feats.len as usize))),
+    };
+    let object = PlanObject {
+        key: key.to_string(),
+        category: None,
+        content_hash,
+        grasps: set.grasps,
+        features,
+        valid: feats.valid,
+        counts: None,
+        quality: None,
+    };
+    Ok(Fresh { grid, object, torque: super::stages::quality::torque_scale(mesh) })
+}
+
+/// Plans on one object (DESIGN 2.7) in one snapshot `r` of the database `db`, which is only read.
+pub fn plan(
+    r: &ReadTx,
+    db: &str,
+    target: Target<'_>,
+    req: &PlanRequest,
+) -> Result<PlanResult, PlanSetupError> {
+    if req.iterations == 0 {
+        return Err(PlanSetupError::NoIterations);
+    }
+    let sim = Similarity::load(r, db).ok();
+    let bandwidths = match req.bandwidths {
+        Some(b) => b,
+        None => stored_bandwidths(r)?.unwrap_or_default(),
+    };
+    bandwidths.validate()?;
+    let needs_priors = req.policy == Policy::Dexnet && req.neighbors > 0;
+
+    // The object: stored, or computed in memory.
+    let mut obj_from_file = None;
+    let (name, mesh_for_fresh, hash, embedding, exclude) = match target {
+        Target::Key(key) => {
+            let o = r.object(key)?.ok_or_else(|| PlanSetupError::NoObject(key.to_string()))?;
+            let emb = sim
+                .as_ref()
+                .and_then(|s| s.embedding_of(key))
+                .map(<[f32]>::to_vec)
+                .unwrap_or_default();
+            let stored = r
+                .grasps(key)?
+                .is_some_and(|s| s.content_hash == o.content_hash && !s.grasps.is_empty());
+            let mesh = if stored {
+                None
+            } else {
+                Some(r.mesh(key)?.ok_or_else(|| PlanSetupError::Missing {
+                    key: key.to_string(),
+                    what: "mesh",
+                })?)
+            };
+            (key.to_string(), mesh, o.content_hash, emb, Some(key.to_string()))
+        }
+        Target::File { path, scanned } => {
+            let file = super::meshfile::read(path, scanned)?;
+            let what = path.display().to_string();
+            let emb = if needs_priors {
+                let sim = sim.as_ref().ok_or_else(|| PlanSetupError::NoPriors(db.to_string()))?;
+                super::similar::embed_mesh(r, sim, &file.canonical.mesh, &what, db)?
+            } else {
+                Vec::new()
+            };
+            obj_from_file = Some(file.canonical.obj_from_file);
+            (what, Some(file.canonical.mesh), file.content_hash, emb, None)
+        }
+    };
+    let fresh = match &mesh_for_fresh {
+        Some(mesh) => Some(fresh(mesh, &name, hash, req.grasps, req.seed, embedding.clone())?),
+        None => None,
+    };
+    let object = match &fresh {
+        Some(f) => f.object.clone(),
+        None => load_object(r, &name, embedding.clone())?,
+    };
+    if object.grasps.is_empty() {
+        return Err(PlanSetupError::NoCandidates(name));
+    }
+
+    // Priors from the M nearest stored objects.
+    let priors = match (&sim, needs_priors) {
+        (Some(s), true) => {
+            priors(r, s, &object.features.embedding, req.neighbors, exclude.as_deref(), &|_| true)?
+        }
+        (None, true) => return Err(PlanSetupError::NoPriors(db.to_string())),
+        _ => Vec::new(),
+    };
+    let model = if req.policy == Policy::Dexnet {
+        let p: Vec<_> = priors.iter().map(|p| p.2.clone()).collect();
+        ArmModel::from_features(&object.features, &p, &bandwidths)?
+    } else {
+        ArmModel::independent(object.grasps.len())?
+    };
+    let model = Arc::new(model);
+    let (choices, samples) = run_rngs(req.seed, &hash, &format!("plan/{}", req.policy.name()));
+    let start = std::time::Instant::now();
+    let ranked = match &fresh {
+        Some(f) => {
+            let params = robust_params(None, f.torque, Gripper::default());
+            let view = f.grid.view();
+            let mut reward = ClosureReward::new(&view, &object.grasps, params, samples);
+            run_plan(req.policy, model, choices, &mut reward, req.iterations, |_, _| {})
+        }
+        None => {
+            let sdfs = r.sdfs()?;
+            let guard = sdfs.get(&name)?.ok_or_else(|| PlanSetupError::NoSdf(name.clone()))?;
+            let view = guard
+                .record()?
+                .view()
+                .map_err(|source| PlanSetupError::BadSdf { key: name.clone(), source })?;
+            let torque = object.quality.as_ref().map_or_else(
+                || {
+                    r.mesh(&name)
+                        .ok()
+                        .flatten()
+                        .map_or(1.0, |m| super::stages::quality::torque_scale(&m))
+                },
+                |q| q.torque_scale,
+            );
+            let params = robust_params(object.quality.as_ref(), torque, Gripper::default());
+            let mut reward = ClosureReward::new(&view, &object.grasps, params, samples);
+            run_plan(req.policy, model, choices, &mut reward, req.iterations, |_, _| {})
+        }
+    };
+    let seconds = start.elapsed().as_secs_f64();
+    Ok(PlanResult {
+        stored_pf: object.pf(),
+        object: name,
+        policy: req.policy,
+        iterations: req.iterations,
+        candidates: object.grasps,
+        ranked,
+        neighbors: priors.into_iter().map(|(k, d, _)| (k, d)).collect(),
+        bandwidths,
+        seconds,
+        obj_from_file,
+    })
 }

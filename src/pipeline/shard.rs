@@ -6,14 +6,14 @@
 
 use std::path::Path;
 
-use super::Progress;
-use super::build::{BuildOptions, GRASP_ALGORITHM, QUALITY_ALGORITHM, SDF_ALGORITHM};
-use crate::store::{Store, StoreError};
+use std::path::PathBuf;
 
-/// The `meta` key holding the parameters a file's stages were built with.
-pub const BUILD_PARAMS_KEY: &str = "build_params";
-/// The `meta` key naming a shard file's share, `I/N`.
-pub const SHARD_KEY: &str = "shard";
+use super::Progress;
+pub use super::build::BUILD_PARAMS_KEY;
+pub use super::options::SHARD_KEY;
+use super::stages::embedding::{MODEL_KEY, shipped_model_id};
+use super::stages::index::{IndexStageError, RefreshReport, refresh_store};
+use crate::store::{Access, Store, StoreError};
 
 /// Share `index` of `count` (0-based).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -90,54 +90,6 @@ pub fn shard_of(key: &str, count: u32) -> u32 {
     let mut b = [0u8; 8];
     b.copy_from_slice(&h.as_bytes()[..8]);
     (u64::from_le_bytes(b) % count as u64) as u32
-}
-
-/// A canonical description of everything in `opts` that changes records; equal strings mean
-/// shards can be merged.
-pub fn build_params(opts: &BuildOptions) -> String {
-    let u = &opts.quality.uncertainty;
-    serde_json::json!({
-        "sdf": {"dim": opts.sdf.dim, "padding": opts.sdf.padding, "algorithm": SDF_ALGORITHM},
-        "grasps": {
-            "num_grasps": opts.sampler.num_grasps,
-            "friction": opts.sampler.friction,
-            "max_width": opts.gripper.max_width,
-            "min_distance": opts.sampler.min_distance,
-            "attempts_per_grasp": opts.sampler.attempts_per_grasp,
-            "algorithm": GRASP_ALGORITHM,
-        },
-        "quality": {
-            "samples": opts.quality.samples,
-            "facets": opts.quality.facets,
-            "sigma_translation": u.sigma_translation,
-            "sigma_rotation": u.sigma_rotation,
-            "sigma_friction": u.sigma_friction,
-            "algorithm": QUALITY_ALGORITHM,
-        },
-        "features": {
-            "size": opts.features.size,
-            "window": opts.features.window,
-            "standoff": opts.features.standoff,
-            "max_depth": opts.features.max_depth,
-            "sigma": opts.features.sigma,
-            "orient_rays": opts.features.orient_rays,
-            "algorithm": super::features::FEATURES_ALGORITHM,
-        },
-        "embedding": {"algorithm": super::embed::EMBED_ALGORITHM},
-        "seed": opts.seed,
-    })
-    .to_string()
-}
-
-/// Records the build parameters in `store` (only when they changed).
-pub fn record_build_params(store: &Store, opts: &BuildOptions) -> Result<(), StoreError> {
-    let want = build_params(opts);
-    if store.read()?.meta_str(BUILD_PARAMS_KEY)?.as_deref() != Some(want.as_str()) {
-        let mut tx = store.write()?;
-        tx.set_meta_str(BUILD_PARAMS_KEY, &want)?;
-        tx.commit()?;
-    }
-    Ok(())
 }
 
 /// Copies the objects of `shard` from `source` into the shard file `dest` (one transaction per
@@ -218,7 +170,7 @@ pub fn merge(target: &Store, shard: &Store, shard_path: &Path) -> Result<MergeRe
         });
     }
     let model = |r: &crate::store::ReadTx| -> Result<String, StoreError> {
-        Ok(r.meta_str(super::embed::MODEL_KEY)?.unwrap_or_else(super::embed::shipped_model_id))
+        Ok(r.meta_str(MODEL_KEY)?.unwrap_or_else(shipped_model_id))
     };
     let (their_model, our_model) = (model(&s)?, model(&target.read()?)?);
     if their_model != our_model {
@@ -279,6 +231,81 @@ fn same_pooled(a: &Option<Vec<u8>>, b: &Option<Vec<u8>>) -> bool {
         (Some(a), Some(b)) => a == b || strip(a).is_some_and(|x| Some(x) == strip(b)),
         _ => false,
     }
+}
+
+/// The shard file a share builds into by default: beside the database, `NAME.shard-I-of-N.redb`.
+pub fn default_shard_path(db: &Path, shard: Shard) -> PathBuf {
+    let stem = db.file_stem().map_or_else(|| "dexnet".into(), |s| s.to_string_lossy().into_owned());
+    db.with_file_name(format!("{stem}.shard-{}-of-{}.redb", shard.index, shard.count))
+}
+
+/// Why a shard file could not be set up.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ShardSetupError {
+    #[error("{} is the shard file of share {have}, not {want}", path.display())]
+    OtherShare { path: PathBuf, have: String, want: Shard },
+    #[error(transparent)]
+    Store(#[from] StoreError),
+}
+
+/// Opens (or creates) the shard file `out` of `shard` and copies the share's objects into it from
+/// the database `db`, which is only read (so every array task can open it at once). Returns the
+/// shard file, ready for `build::run`.
+pub fn open_shard(
+    db: &Path,
+    shard: Shard,
+    out: &Path,
+    progress: &dyn Progress,
+) -> Result<Store, ShardSetupError> {
+    let dest = if out.exists() { Store::open(out, Access::Write)? } else { Store::create(out)? };
+    if let Some(have) = dest.read()?.meta_str(SHARD_KEY)?
+        && have != shard.to_string()
+    {
+        return Err(ShardSetupError::OtherShare { path: out.to_path_buf(), have, want: shard });
+    }
+    let source = Store::open(db, Access::Read)?;
+    fill_shard(&source, &dest, shard, progress)?;
+    Ok(dest)
+}
+
+/// What merging several shards did.
+#[derive(Debug, Default)]
+pub struct MergeAllReport {
+    /// Per shard file, in the order given.
+    pub shards: Vec<(PathBuf, MergeReport)>,
+    /// The index refreshed once all shards were in, when anything changed.
+    pub index: Option<RefreshReport>,
+}
+
+/// Why merging shards failed.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum MergeAllError {
+    #[error(transparent)]
+    Merge(#[from] MergeError),
+    #[error(transparent)]
+    Index(#[from] IndexStageError),
+    #[error(transparent)]
+    Store(#[from] StoreError),
+}
+
+/// Folds every shard file into `target` (one transaction per shard), then fits the PCA and builds
+/// the index once over everything: shards leave them to the merged database, so merging all
+/// shards in one call gives exactly the records of a single-machine build.
+pub fn merge_all(target: &Store, paths: &[PathBuf]) -> Result<MergeAllReport, MergeAllError> {
+    let mut out = MergeAllReport::default();
+    let mut changed = false;
+    for path in paths {
+        let shard = Store::open(path, Access::Read)?;
+        let rep = merge(target, &shard, path)?;
+        changed |= rep.added + rep.updated > 0;
+        out.shards.push((path.clone(), rep));
+    }
+    if changed && target.read()?.meta_str(SHARD_KEY)?.is_none() {
+        out.index = Some(refresh_store(target, false)?);
+    }
+    Ok(out)
 }
 
 #[cfg(test)]

@@ -37,7 +37,7 @@
 //! per `(C_g, C_d)` pair and a cheap one per `C_s`.
 
 use super::PlanError;
-use super::bandit::ln_beta;
+use super::beta::ln_beta;
 use super::kernel::{
     Bandwidths, GraspDistance, ObjectFeatures, PriorObject, check_candidates, check_priors,
     shape_distance_sq,

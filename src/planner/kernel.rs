@@ -44,7 +44,6 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 use super::PlanError;
-use super::bandit::ArmModel;
 
 /// Length of `phi_g`: centre (3), axis (3), the two moment-arm norms.
 pub const GRASP_PARAMS: usize = 8;
@@ -508,22 +507,6 @@ pub fn prior_counts(prior: &KernelMatrix, pf: &[f64]) -> Result<(Vec<f64>, Vec<f
     Ok((alpha, beta))
 }
 
-impl ArmModel {
-    /// The model of one plan (DESIGN 2.7): the candidate kernel, and priors from the grasps of
-    /// the given nearest objects (no objects: `Beta(1, 1)` priors).
-    pub fn from_features(
-        cands: &ObjectFeatures,
-        priors: &[PriorObject],
-        bw: &Bandwidths,
-    ) -> Result<ArmModel, PlanError> {
-        let kk = candidate_kernel(cands, bw)?;
-        let kp = prior_kernel(cands, priors, bw)?;
-        let pf: Vec<f64> = priors.iter().flat_map(|o| o.pf.iter().copied()).collect();
-        let (alpha, beta) = prior_counts(&kp, &pf)?;
-        ArmModel::new(kk, alpha, beta)
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -677,9 +660,6 @@ mod tests {
             assert!((a[l] - 1.0 - sa).abs() < 1e-12);
             assert!((a[l] + b[l] - 2.0 - sk).abs() < 1e-12);
         }
-        let model = ArmModel::from_features(&cands, &priors, &bw).unwrap();
-        assert_eq!(model.prior(3), Some((a[3], b[3])));
-        assert_eq!(model.kernel_row(2).unwrap(), kk.row(2).unwrap());
     }
 
     #[test]
@@ -700,10 +680,6 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(5);
         let bw = Bandwidths::default();
         assert_eq!(candidate_kernel(&ObjectFeatures::default(), &bw), Err(PlanError::NoCandidates));
-        assert_eq!(
-            ArmModel::from_features(&ObjectFeatures::default(), &[], &bw),
-            Err(PlanError::NoCandidates)
-        );
         let mut cands = random_object(&mut rng, 4, 6, 3);
         cands.grasps[2].gradients[1] = f32::NAN;
         assert_eq!(

@@ -6,8 +6,11 @@
 //! This module is pure logic: it never touches geometry, the store or the command line. Rewards
 //! come from a [`RewardSource`], so every policy can be tested with synthetic arms.
 //!
-//! - [`bandit`]: the [`Planner`] step function for the three [`Policy`] values, the Beta special
-//!   functions (regularised incomplete beta and its inverse), and the cheap exact `best()`.
+//! - [`bandit`]: the [`Planner`] step function for the three [`Policy`] values and the cheap
+//!   exact `best()`.
+//! - [`arm`]: the [`ArmModel`] of one plan (kernel among the candidates, prior Beta parameters).
+//! - [`beta`]: the Beta special functions (regularised incomplete beta and its inverse) and the
+//!   Beta sampler.
 //! - [`kernel`]: the feature types, the squared-exponential kernel over grasp parameters,
 //!   depthmap gradients and object embeddings, and the kernel matrices and prior counts an
 //!   [`ArmModel`] is built from.
@@ -38,17 +41,18 @@
 //! a run is a pure function of the seed and the reward source. Nothing here panics on bad input:
 //! constructors validate and return [`PlanError`].
 
+pub mod arm;
 pub mod bandit;
+pub mod beta;
 pub mod fit;
 pub mod kernel;
 
 use std::fmt;
 use std::str::FromStr;
 
-pub use bandit::{
-    ArmModel, LCB_QUANTILE, Planner, Ranked, beta_cdf, beta_quantile, ln_beta, ln_gamma,
-    sample_beta,
-};
+pub use arm::ArmModel;
+pub use bandit::{LCB_QUANTILE, Planner, Ranked};
+pub use beta::{beta_cdf, beta_quantile, ln_beta, ln_gamma, sample_beta};
 pub use fit::{Fit, FitOptions, ValidationObject, fit_bandwidths};
 pub use kernel::{
     Bandwidths, GRASP_PARAMS, GraspDistance, GraspFeatures, KernelMatrix, ObjectFeatures,

@@ -183,7 +183,7 @@ impl ArchivedSdfRecord {
 }
 
 /// The parameters that produced a grid; a build with other parameters recomputes it.
-#[derive(Archive, Serialize, Deserialize, Debug, Clone, PartialEq, Eq)]
+#[derive(Archive, Serialize, Deserialize, Debug, Clone, PartialEq, Eq, serde::Serialize)]
 pub struct SdfParamsRecord {
     pub dim: u32,
     pub padding: u32,
@@ -207,7 +207,7 @@ pub struct GraspSetRecord {
     pub quality: Option<QualitySetRecord>,
 }
 
-#[derive(Archive, Serialize, Deserialize, Debug, Clone, PartialEq)]
+#[derive(Archive, Serialize, Deserialize, Debug, Clone, PartialEq, serde::Serialize)]
 pub struct GraspParamsRecord {
     /// The grid the contacts were found on: a grid with other parameters means resampling.
     pub sdf: SdfParamsRecord,
@@ -245,7 +245,7 @@ pub struct QualitySetRecord {
     pub labels: Vec<QualityRecord>,
 }
 
-#[derive(Archive, Serialize, Deserialize, Debug, Clone, PartialEq)]
+#[derive(Archive, Serialize, Deserialize, Debug, Clone, PartialEq, serde::Serialize)]
 pub struct QualityParamsRecord {
     pub samples: u32,
     pub friction: f64,
@@ -311,7 +311,7 @@ pub struct FeatureSetRecord {
     pub params: FeatureParamsRecord,
     /// The object's content hash when computed.
     pub content_hash: [u8; 32],
-    /// BLAKE3 over the grasp geometry the features describe (see `pipeline::build::grasps_hash`):
+    /// BLAKE3 over the grasp geometry the features describe (see `pipeline::stages::features::grasps_hash`):
     /// resampled grasps mean recomputed features.
     pub grasps_hash: [u8; 32],
     /// Values per grasp: `4 size^2`.
@@ -323,7 +323,7 @@ pub struct FeatureSetRecord {
 }
 
 /// The depthmap window that produced a feature set.
-#[derive(Archive, Serialize, Deserialize, Debug, Clone, PartialEq)]
+#[derive(Archive, Serialize, Deserialize, Debug, Clone, PartialEq, serde::Serialize)]
 pub struct FeatureParamsRecord {
     pub size: u32,
     pub window: f64,

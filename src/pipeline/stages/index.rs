@@ -1,4 +1,4 @@
-//! The index stage and similarity queries (DESIGN 2.6): the PCA over every object's pooled CNN
+//! The index stage (DESIGN 2.6): the PCA over every object's pooled CNN
 //! features, the 100-d embeddings it gives, and the HNSW index over them, all written in one
 //! transaction so the index always covers exactly the embeddings committed with it.
 //!
@@ -24,7 +24,11 @@ use crate::embed::pca::Pca;
 use crate::records::v1::{EmbeddingRecord, SimilarityIndexRecord};
 use crate::store::{ReadTx, Store, StoreError, WriteTx};
 
-use super::embed::ModelSource;
+use super::embedding::ModelSource;
+use crate::pipeline::Progress;
+use crate::pipeline::options::BuildOptions;
+use crate::pipeline::options::SHARD_KEY;
+use crate::pipeline::stage::{AnyStage, BuildReport, CrossCheck, StageCounts, StageError};
 
 /// What [`refresh`] did.
 #[derive(Debug, Default, Clone, PartialEq, Eq)]
@@ -195,125 +199,46 @@ pub fn refresh_store(store: &Store, force_refit: bool) -> Result<RefreshReport, 
     Ok(report)
 }
 
-/// A loaded similarity index, ready for queries.
-pub struct Similarity {
-    pub record: SimilarityIndexRecord,
-    pub pca: Pca,
-    pub index: Index,
-}
+/// The index stage: over the whole dataset, not per object. Shard files leave it to `merge`.
+pub struct IndexStage;
 
-/// One neighbour of a query.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Neighbor {
-    pub key: String,
-    pub category: Option<String>,
-    pub distance: f32,
-}
-
-/// Why a similarity query failed.
-#[derive(Debug, thiserror::Error)]
-#[non_exhaustive]
-pub enum QueryError {
-    #[error(transparent)]
-    Store(#[from] StoreError),
-    #[error(
-        "database {0} has no similarity index yet: run `dexnet build` (it needs ONNX Runtime for the embedding stage)"
-    )]
-    NoIndex(String),
-    #[error("no object {key} in {db}")]
-    NoObject { key: String, db: String },
-    #[error("object {key} has no embedding in the index yet: run `dexnet build`")]
-    NotIndexed { key: String },
-    #[error(
-        "the similarity index of {db} is damaged ({reason}); run `dexnet build --refit-pca` to rebuild it"
-    )]
-    Damaged { db: String, reason: String },
-}
-
-impl Similarity {
-    /// Loads and validates the index of a snapshot.
-    pub fn load(r: &ReadTx, db: &str) -> Result<Similarity, QueryError> {
-        let record = match r.similarity() {
-            Ok(Some(s)) => s,
-            Ok(None) => return Err(QueryError::NoIndex(db.to_string())),
-            Err(e) => return Err(QueryError::Damaged { db: db.into(), reason: e.to_string() }),
-        };
-        let damaged = |reason: String| QueryError::Damaged { db: db.into(), reason };
-        let pca = Pca::from_bytes(&record.pca).map_err(|e| damaged(e.to_string()))?;
-        let index = Index::from_bytes(&record.hnsw).map_err(|e| damaged(e.to_string()))?;
-        if index.len() != record.keys.len() || index.dim() != EMBED_DIM || pca.dim_out != EMBED_DIM
-        {
-            return Err(damaged(format!(
-                "{} graph items for {} keys",
-                index.len(),
-                record.keys.len()
-            )));
-        }
-        if (0..index.len() as u64).any(|i| !index.contains(i)) {
-            return Err(damaged("item ids are not 0..n".into()));
-        }
-        Ok(Similarity { record, pca, index })
+impl AnyStage for IndexStage {
+    fn name(&self) -> &'static str {
+        "index"
     }
-
-    /// The stored embedding of `key`, if the index covers it.
-    pub fn embedding_of(&self, key: &str) -> Option<&[f32]> {
-        let i = self.record.keys.iter().position(|k| k == key)?;
-        self.index.vector(i as u64)
+    /// Rebuilt from the embeddings whenever they change (after every merge too), so shards need
+    /// not agree on anything here.
+    fn params_json(&self, _: &BuildOptions) -> Option<serde_json::Value> {
+        None
     }
-
-    /// The `k` nearest stored objects to `q`, nearest first, leaving out `exclude` and objects
-    /// removed or re-imported since the index was written.
-    pub fn nearest(
+    fn run(
         &self,
-        r: &ReadTx,
-        q: &[f32],
-        k: usize,
-        exclude: Option<&str>,
-    ) -> Result<Vec<Neighbor>, QueryError> {
-        self.nearest_where(r, q, k, exclude, &|_| true)
+        store: &Store,
+        opts: &BuildOptions,
+        _: &dyn Progress,
+        report: &mut BuildReport,
+    ) -> Result<(), StoreError> {
+        if store.read()?.meta_str(SHARD_KEY)?.is_some() {
+            return Ok(());
+        }
+        match refresh_store(store, opts.refit_pca) {
+            Ok(r) => report.stages.push(StageCounts {
+                stage: "index",
+                computed: usize::from(!r.unchanged),
+                up_to_date: usize::from(r.unchanged),
+                waiting: 0,
+            }),
+            Err(IndexStageError::Store(e)) => return Err(e),
+            Err(e) => report.errors.push(("index", StageError::Index(e.to_string()))),
+        }
+        Ok(())
     }
-
-    /// [`Self::nearest`] among the objects `allow` accepts (the experiment's prior split).
-    pub fn nearest_where(
+    /// `check` verifies the index against the embeddings itself (`check::similarity`).
+    fn cross_check(
         &self,
-        r: &ReadTx,
-        q: &[f32],
-        k: usize,
-        exclude: Option<&str>,
-        allow: &dyn Fn(&str) -> bool,
-    ) -> Result<Vec<Neighbor>, QueryError> {
-        if k == 0 {
-            return Ok(Vec::new());
-        }
-        let mut want = k + 1;
-        loop {
-            let hits = self.index.search(q, want);
-            let mut out = Vec::with_capacity(k);
-            for (id, d) in &hits {
-                let key = &self.record.keys[*id as usize];
-                if Some(key.as_str()) == exclude || !allow(key) {
-                    continue;
-                }
-                let Some(o) = r.object(key)? else { continue };
-                let current = r.embedding(key)?.is_some_and(|e| {
-                    e.content_hash == o.content_hash
-                        && e.pca_id.as_deref() == Some(self.record.pca_id.as_str())
-                });
-                if current {
-                    out.push(Neighbor {
-                        key: key.clone(),
-                        category: o.category.clone(),
-                        distance: *d,
-                    });
-                    if out.len() == k {
-                        return Ok(out);
-                    }
-                }
-            }
-            if hits.len() < want || want >= self.index.len() {
-                return Ok(out);
-            }
-            want = (want * 2).min(self.index.len());
-        }
+        _: &ReadTx,
+        _: Option<&serde_json::Value>,
+    ) -> Result<CrossCheck, StoreError> {
+        Ok(CrossCheck::default())
     }
 }

@@ -1,6 +1,6 @@
 //! The embedding stage (DESIGN 2.6): every object's 50 depth views through the CNN, max-pooled,
-//! one record and one transaction per object. The PCA and the index over these come after, in
-//! [`super::index`], because they depend on the whole dataset.
+//! one record per object. The PCA and the index over these come after, in the index stage,
+//! because they depend on the whole dataset.
 //!
 //! Which model: `build --model PATH` names one and makes it the database's model (its bytes are
 //! kept in the `models` table unless it is the shipped one); otherwise the database's model,
@@ -9,14 +9,12 @@
 use std::path::Path;
 use std::sync::Mutex;
 
-use rayon::prelude::*;
-
-use super::Progress;
-use super::build::{BuildOptions, BuildReport, Stage, StageFailure};
 use crate::embed::Embedder;
 use crate::embed::model::{CnnModel, ModelError, SHIPPED_MODEL, SHIPPED_MODEL_NAME};
-use crate::records::v1::{EmbeddingRecord, ModelRecord};
-use crate::store::{ReadTx, Store, StoreError};
+use crate::pipeline::options::BuildOptions;
+use crate::pipeline::stage::{Inputs, Needs, Provenance, Shape, Stage, StageError};
+use crate::records::v1::{EmbeddingRecord, ModelRecord, ObjectRecord};
+use crate::store::{ReadTx, Store, StoreError, WriteTx};
 
 /// `meta` key holding the id of the database's CNN model.
 pub const MODEL_KEY: &str = "embedding_model";
@@ -108,7 +106,7 @@ pub fn set_model(store: &Store, model: &ModelSource) -> Result<(), StoreError> {
 }
 
 /// Sessions for the worker threads: each `CnnModel` runs on one thread at a time.
-struct Pool {
+pub struct Pool {
     source: ModelSource,
     idle: Mutex<Vec<Embedder>>,
 }
@@ -133,13 +131,10 @@ pub fn embedding_record(
     embedder: &mut Embedder,
     mesh: &crate::mesh::TriMesh,
     content_hash: [u8; 32],
-) -> Result<EmbeddingRecord, String> {
-    let pooled = embedder.pooled_features(mesh).map_err(|e| e.to_string())?;
+) -> Result<EmbeddingRecord, StageError> {
+    let pooled = embedder.pooled_features(mesh)?;
     if pooled.is_empty() || pooled.iter().any(|x| !x.is_finite()) {
-        return Err(format!(
-            "model {} gave features that are not finite numbers",
-            embedder.model.name()
-        ));
+        return Err(StageError::NotFinite { model: embedder.model.name().to_string() });
     }
     Ok(EmbeddingRecord {
         content_hash,
@@ -152,83 +147,81 @@ pub fn embedding_record(
     })
 }
 
-pub(super) fn build(
-    store: &Store,
-    opts: &BuildOptions,
-    progress: &dyn Progress,
-    report: &mut BuildReport,
-) -> Result<(), StoreError> {
-    let source = match &opts.model {
-        Some(path) => match ModelSource::from_file(path) {
-            Ok(s) => s,
-            Err(e) => {
-                report.errors.push((Stage::Embedding, e.to_string()));
-                return Ok(());
-            }
-        },
-        None => ModelSource::of_database(&store.read()?)?,
-    };
-    let (todo, total) = {
-        let r = store.read()?;
-        let objects = r.objects()?;
-        let mut todo = Vec::new();
-        for o in &objects {
-            let current = match r.embedding(&o.key) {
-                Ok(Some(e)) => e.content_hash == o.content_hash && e.model_id == source.id,
-                _ => false,
-            };
-            if !current {
-                todo.push((o.key.clone(), o.content_hash));
-            }
-        }
-        (todo, objects.len())
-    };
-    // Open one session first: a missing runtime or a bad model is one error, not one per object.
-    let first = match source.open() {
-        Ok(m) => Embedder::new(m),
-        Err(e) => {
-            report.errors.push((Stage::Embedding, e.to_string()));
-            return Ok(());
-        }
-    };
-    set_model(store, &source)?;
-    let pool = Pool { source, idle: Mutex::new(vec![first]) };
-    progress.start("embedding", todo.len() as u64);
-    let batch = 2 * rayon::current_num_threads().max(1);
-    let mut done = 0;
-    for chunk in todo.chunks(batch) {
-        let meshes = {
-            let r = store.read()?;
-            chunk.iter().map(|(k, _)| r.mesh(k)).collect::<Result<Vec<_>, _>>()?
-        };
-        let recs: Vec<Result<EmbeddingRecord, String>> = chunk
-            .par_iter()
-            .zip(meshes.par_iter())
-            .map(|((key, hash), mesh)| {
-                let mesh = mesh.as_ref().ok_or_else(|| format!("object {key} has no mesh"))?;
-                pool.run(|e| embedding_record(e, mesh, *hash)).map_err(|e| e.to_string())?
-            })
-            .collect();
-        for ((key, hash), rec) in chunk.iter().zip(recs) {
-            match rec {
-                Ok(rec) => {
-                    let mut tx = store.write()?;
-                    if tx.object(key)?.map(|o| o.content_hash) == Some(*hash) {
-                        tx.put_embedding(key, &rec)?;
-                        tx.commit()?;
-                        done += 1;
-                    }
-                }
-                Err(error) => report.failed.push(StageFailure {
-                    key: key.clone(),
-                    stage: Stage::Embedding,
-                    error,
-                }),
-            }
-            progress.advance(1);
-        }
+/// What an embedding depends on besides the object and the database's model (which is the
+/// record's upstream): the rendering and pooling. Not stored in the record itself.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct EmbeddingParams {
+    pub algorithm: u32,
+}
+
+/// The database's model id (from `meta`, else the shipped model's).
+fn database_model_id(r: &ReadTx) -> Result<String, StoreError> {
+    Ok(r.meta_str(MODEL_KEY)?.unwrap_or_else(shipped_model_id))
+}
+
+pub struct Embedding;
+
+impl Stage for Embedding {
+    type Params = EmbeddingParams;
+    type Ctx = Pool;
+    type Output = EmbeddingRecord;
+
+    fn name(&self) -> &'static str {
+        "embedding"
     }
-    progress.finish();
-    report.stages.push((Stage::Embedding, done, total - todo.len()));
-    Ok(())
+    fn shape(&self) -> Shape {
+        Shape::Batched
+    }
+    fn needs(&self) -> Needs {
+        Needs { mesh: true, ..Needs::default() }
+    }
+    fn params(&self, _: &BuildOptions) -> EmbeddingParams {
+        EmbeddingParams { algorithm: EMBED_ALGORITHM }
+    }
+    /// Chooses the model and opens one session first: a missing runtime or a bad model is one
+    /// error, not one per object. Then the model becomes the database's.
+    fn prepare(&self, store: &Store, opts: &BuildOptions) -> Result<Pool, StageError> {
+        let source = match &opts.model {
+            Some(path) => ModelSource::from_file(path)?,
+            None => ModelSource::of_database(&store.read()?)?,
+        };
+        let first = Embedder::new(source.open()?);
+        set_model(store, &source)?;
+        Ok(Pool { source, idle: Mutex::new(vec![first]) })
+    }
+    fn keys(&self, r: &ReadTx) -> Result<Vec<String>, StoreError> {
+        Ok(r.embeddings()?.into_iter().map(|(k, _)| k).collect())
+    }
+    fn stored(
+        &self,
+        r: &ReadTx,
+        key: &str,
+    ) -> Result<Option<Provenance<EmbeddingParams>>, StoreError> {
+        Ok(r.embedding(key)?.map(|e| Provenance {
+            content_hash: e.content_hash,
+            params: EmbeddingParams { algorithm: EMBED_ALGORITHM },
+            upstream: e.model_id.into_bytes(),
+        }))
+    }
+    /// Always ready (it needs only the mesh); the record must come from the database's model.
+    fn upstream(&self, r: &ReadTx, _: &ObjectRecord) -> Result<Option<Vec<u8>>, StoreError> {
+        Ok(Some(database_model_id(r)?.into_bytes()))
+    }
+    fn compute(
+        &self,
+        pool: &Pool,
+        _: &EmbeddingParams,
+        input: &Inputs<'_>,
+    ) -> Result<EmbeddingRecord, StageError> {
+        let mesh = input.mesh()?;
+        pool.run(|e| embedding_record(e, mesh, input.content_hash))?
+    }
+    fn put(
+        &self,
+        tx: &mut WriteTx<'_>,
+        key: &str,
+        out: &EmbeddingRecord,
+    ) -> Result<(), StoreError> {
+        tx.put_embedding(key, out)
+    }
 }

@@ -1,0 +1,471 @@
+//! What a build stage is, and the one runner that drives every per-object stage.
+//!
+//! A stage says only what differs: the parameters its records depend on ([`Stage::params`],
+//! declared once: staleness, the build parameters shards are compared by and `check`'s
+//! cross-references all derive from it), where a stored record came from ([`Stage::stored`]),
+//! whether its inputs are ready ([`Stage::upstream`]), how to compute one object
+//! ([`Stage::compute`]) and how to store the result ([`Stage::put`]). The runner does the rest
+//! the same way for all of them: scan one snapshot for what is missing or stale, read the inputs
+//! of a batch in one snapshot, compute (across objects, or one object at a time when the stage
+//! parallelises inside), and commit each object in its own write transaction after the one race
+//! check ([`commit_if_current`]).
+
+use rayon::prelude::*;
+
+use super::Progress;
+use super::options::BuildOptions;
+use crate::embed::model::ModelError;
+use crate::mesh::TriMesh;
+use crate::records::v1::{ArchivedSdfRecord, GraspSetRecord, ObjectRecord};
+use crate::sdf::{SdfError, SdfView};
+use crate::store::{ReadTx, SdfGuard, SdfTable, Store, StoreError, WriteTx};
+
+/// How the runner loops over the objects of a stage.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Shape {
+    /// A few objects per thread at a time, computed in parallel across objects.
+    Batched,
+    /// One object at a time; the stage parallelises inside it (over its grasps).
+    OneAtATime,
+}
+
+/// Which stored inputs the runner reads for [`Stage::compute`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Needs {
+    pub mesh: bool,
+    pub sdf: bool,
+    pub grasps: bool,
+}
+
+/// Where a stored record came from: the object content, the parameters and the upstream data
+/// (for example the grasps a feature set describes) it was computed from. A record is current
+/// when all three equal what a build would use now.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Provenance<P> {
+    pub content_hash: [u8; 32],
+    pub params: P,
+    pub upstream: Vec<u8>,
+}
+
+/// Why a stage could not process an object, or could not run at all.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum StageError {
+    #[error("object {key} has no {what} yet (the {what} stage reports why)")]
+    NoInput { key: String, what: &'static str },
+    #[error(transparent)]
+    Store(#[from] StoreError),
+    #[error("{0}")]
+    Sdf(#[from] SdfError),
+    #[error("the stored grid of {key} is unusable: {source}")]
+    Grid { key: String, source: SdfError },
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    #[error("model {model} gave features that are not finite numbers")]
+    NotFinite { model: String },
+    #[error("invalid feature parameters: {0}")]
+    FeatureParams(#[from] crate::features::FeatureError),
+    #[error("{0}")]
+    Index(String),
+}
+
+/// One object a stage could not process.
+#[derive(Debug)]
+pub struct StageFailure {
+    pub key: String,
+    pub stage: &'static str,
+    pub error: StageError,
+}
+
+/// What one stage did.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct StageCounts {
+    pub stage: &'static str,
+    /// Objects computed and committed.
+    pub computed: usize,
+    /// Objects whose records were already current.
+    pub up_to_date: usize,
+    /// Objects whose inputs are not there yet (an earlier stage failed or did not run).
+    pub waiting: usize,
+}
+
+/// What a build did, per stage.
+#[derive(Debug, Default)]
+pub struct BuildReport {
+    pub stages: Vec<StageCounts>,
+    pub failed: Vec<StageFailure>,
+    /// Stages that could not run at all (e.g. ONNX Runtime missing), with the reason.
+    pub errors: Vec<(&'static str, StageError)>,
+}
+
+/// The cross-references of one stage's stored records, as `check` reports them.
+#[derive(Debug, Default)]
+pub struct CrossCheck {
+    /// Records of this stage in the file.
+    pub records: usize,
+    /// Records that a build with the database's recorded parameters would recompute.
+    pub stale: usize,
+    pub problems: Vec<String>,
+}
+
+/// The stored inputs of one object, read from one snapshot, as a stage sees them.
+pub struct Inputs<'a> {
+    pub key: &'a str,
+    pub content_hash: [u8; 32],
+    mesh: Option<&'a TriMesh>,
+    sdf: Option<&'a ArchivedSdfRecord>,
+    grasps: Option<&'a GraspSetRecord>,
+}
+
+impl<'a> Inputs<'a> {
+    /// Inputs computed in memory rather than read from the store (planning on a mesh file).
+    pub fn new(key: &'a str, content_hash: [u8; 32]) -> Inputs<'a> {
+        Inputs { key, content_hash, mesh: None, sdf: None, grasps: None }
+    }
+
+    fn missing(&self, what: &'static str) -> StageError {
+        StageError::NoInput { key: self.key.to_string(), what }
+    }
+
+    pub fn mesh(&self) -> Result<&'a TriMesh, StageError> {
+        self.mesh.ok_or_else(|| self.missing("mesh"))
+    }
+
+    /// The stored grid, read in place.
+    pub fn sdf(&self) -> Result<SdfView<'a, [rkyv::primitive::ArchivedF32]>, StageError> {
+        let rec = self.sdf.ok_or_else(|| self.missing("sdf"))?;
+        rec.view().map_err(|source| StageError::Grid { key: self.key.to_string(), source })
+    }
+
+    pub fn grasps(&self) -> Result<&'a GraspSetRecord, StageError> {
+        self.grasps.ok_or_else(|| self.missing("grasps"))
+    }
+}
+
+/// A per-object stage. The runner ([`run`]) and `check` use only these items.
+pub trait Stage: Sync {
+    /// What the stage's records depend on besides the object's content (serialised into the
+    /// database's build parameters; shards with other parameters are not merged).
+    type Params: PartialEq + Clone + Send + Sync + serde::Serialize;
+    /// What [`Stage::prepare`] sets up once per run (a model, a thread pool of sessions).
+    type Ctx: Sync;
+    /// One object's result, stored by [`Stage::put`].
+    type Output: Send;
+
+    /// The stage's name (`--stages`, reports, build parameters).
+    fn name(&self) -> &'static str;
+    fn shape(&self) -> Shape;
+    fn needs(&self) -> Needs;
+    /// The parameters a build with `opts` gives this stage's records.
+    fn params(&self, opts: &BuildOptions) -> Self::Params;
+    /// Sets up a run. A [`StageError::Store`] stops the build; any other error skips the stage
+    /// (reported once, not per object).
+    fn prepare(&self, store: &Store, opts: &BuildOptions) -> Result<Self::Ctx, StageError>;
+    /// Keys that have a record of this stage (for `check`).
+    fn keys(&self, r: &ReadTx) -> Result<Vec<String>, StoreError>;
+    /// The provenance of the stored record of `key`, if there is one.
+    fn stored(&self, r: &ReadTx, key: &str)
+    -> Result<Option<Provenance<Self::Params>>, StoreError>;
+    /// `None` while the inputs of `o` are not ready; otherwise the upstream fingerprint a current
+    /// record must carry (empty when the record depends on nothing stored but the object).
+    fn upstream(&self, r: &ReadTx, o: &ObjectRecord) -> Result<Option<Vec<u8>>, StoreError>;
+    /// Computes one object.
+    fn compute(
+        &self,
+        ctx: &Self::Ctx,
+        params: &Self::Params,
+        input: &Inputs<'_>,
+    ) -> Result<Self::Output, StageError>;
+    /// Stores one object's result in `tx`.
+    fn put(&self, tx: &mut WriteTx<'_>, key: &str, out: &Self::Output) -> Result<(), StoreError>;
+}
+
+/// A stage as the registry holds it: per-object stages get this from [`Stage`]; stages over the
+/// whole dataset (the index) implement it directly.
+pub trait AnyStage: Sync {
+    fn name(&self) -> &'static str;
+    /// The parameters of a build with `opts`, as recorded in the database (`None`: the stage's
+    /// output is rebuilt from the others whenever they change, so shards need not agree on it).
+    fn params_json(&self, opts: &BuildOptions) -> Option<serde_json::Value>;
+    fn run(
+        &self,
+        store: &Store,
+        opts: &BuildOptions,
+        progress: &dyn Progress,
+        report: &mut BuildReport,
+    ) -> Result<(), StoreError>;
+    /// Checks this stage's records against the objects and the recorded parameters `declared`.
+    fn cross_check(
+        &self,
+        r: &ReadTx,
+        declared: Option<&serde_json::Value>,
+    ) -> Result<CrossCheck, StoreError>;
+}
+
+impl<S: Stage> AnyStage for S {
+    fn name(&self) -> &'static str {
+        Stage::name(self)
+    }
+
+    fn params_json(&self, opts: &BuildOptions) -> Option<serde_json::Value> {
+        serde_json::to_value(self.params(opts)).ok()
+    }
+
+    fn run(
+        &self,
+        store: &Store,
+        opts: &BuildOptions,
+        progress: &dyn Progress,
+        report: &mut BuildReport,
+    ) -> Result<(), StoreError> {
+        run(self, store, opts, progress, report)
+    }
+
+    fn cross_check(
+        &self,
+        r: &ReadTx,
+        declared: Option<&serde_json::Value>,
+    ) -> Result<CrossCheck, StoreError> {
+        let name = Stage::name(self);
+        let mut out = CrossCheck::default();
+        for key in self.keys(r)? {
+            let p = match self.stored(r, &key) {
+                Ok(Some(p)) => p,
+                Ok(None) => continue,
+                Err(e) => {
+                    out.problems.push(e.to_string());
+                    continue;
+                }
+            };
+            out.records += 1;
+            let o = match r.object(&key) {
+                Ok(Some(o)) => o,
+                Ok(None) => {
+                    out.problems.push(format!("{name} record {key} belongs to no object"));
+                    continue;
+                }
+                Err(e) => {
+                    out.problems.push(e.to_string());
+                    continue;
+                }
+            };
+            if p.content_hash != o.content_hash {
+                out.problems.push(format!(
+                    "{name} record {key} was computed from another version of the object"
+                ));
+                continue;
+            }
+            let params_current = match declared {
+                Some(d) => serde_json::to_value(&p.params).ok().as_ref() == Some(d),
+                None => true,
+            };
+            let upstream_current = self.upstream(r, &o).ok().flatten() == Some(p.upstream);
+            if !params_current || !upstream_current {
+                out.stale += 1;
+            }
+        }
+        Ok(out)
+    }
+}
+
+/// Whether the object's stored records of `stage` are current, waiting for inputs, or to do.
+enum Status {
+    Current,
+    Todo,
+    Waiting,
+}
+
+fn status<S: Stage>(
+    stage: &S,
+    want: &S::Params,
+    r: &ReadTx,
+    o: &ObjectRecord,
+) -> Result<Status, StoreError> {
+    let Some(upstream) = stage.upstream(r, o)? else { return Ok(Status::Waiting) };
+    Ok(match stage.stored(r, &o.key) {
+        Ok(Some(p))
+            if p.content_hash == o.content_hash && p.params == *want && p.upstream == upstream =>
+        {
+            Status::Current
+        }
+        // Missing, stale or damaged: recomputed.
+        _ => Status::Todo,
+    })
+}
+
+/// Commits what `put` writes only if `key` still has the content `hash`: the object may have been
+/// removed or re-imported since the snapshot the work was computed from. True if committed.
+pub fn commit_if_current(
+    store: &Store,
+    key: &str,
+    hash: &[u8; 32],
+    put: impl FnOnce(&mut WriteTx<'_>) -> Result<(), StoreError>,
+) -> Result<bool, StoreError> {
+    let mut tx = store.write()?;
+    if tx.object(key)?.map(|o| o.content_hash) != Some(*hash) {
+        return Ok(false);
+    }
+    put(&mut tx)?;
+    tx.commit()?;
+    Ok(true)
+}
+
+/// One object's stored inputs, read in one snapshot; the grid stays in the page cache. Inputs
+/// that failed validation are kept as their error: they fail this object only.
+struct Loaded<'t> {
+    key: &'t str,
+    hash: [u8; 32],
+    /// Removed or re-imported since the scan: nothing to do.
+    gone: bool,
+    mesh: Option<Result<TriMesh, StoreError>>,
+    sdf: Option<Result<SdfGuard<'t>, StoreError>>,
+    grasps: Option<Result<GraspSetRecord, StoreError>>,
+}
+
+/// Keeps a validation failure (it fails one object); any other store error stops the build.
+fn keep<T>(
+    x: Result<Option<T>, StoreError>,
+    key: &str,
+    what: &str,
+) -> Result<Result<T, StoreError>, StoreError> {
+    match x {
+        Ok(Some(v)) => Ok(Ok(v)),
+        Ok(None) => Ok(Err(StoreError::corrupt("objects", key, format!("it has no {what}")))),
+        Err(e @ StoreError::Corrupt { .. }) => Ok(Err(e)),
+        Err(e) => Err(e),
+    }
+}
+
+fn load<'t>(
+    r: &ReadTx,
+    sdfs: &'t SdfTable,
+    key: &'t str,
+    hash: [u8; 32],
+    needs: Needs,
+) -> Result<Loaded<'t>, StoreError> {
+    let gone = r.object(key)?.map(|o| o.content_hash) != Some(hash);
+    let mut l = Loaded { key, hash, gone, mesh: None, sdf: None, grasps: None };
+    if !gone {
+        if needs.mesh {
+            l.mesh = Some(keep(r.mesh(key), key, "mesh")?);
+        }
+        if needs.sdf {
+            l.sdf = Some(keep(sdfs.get(key), key, "sdf grid")?);
+        }
+        if needs.grasps {
+            l.grasps = Some(keep(r.grasps(key), key, "grasp set")?);
+        }
+    }
+    Ok(l)
+}
+
+/// A stored validation failure, handed to the object's [`StageFailure`].
+fn failure(e: &StoreError, key: &str) -> StageError {
+    StageError::Store(match e {
+        StoreError::Corrupt { table, key, reason } => {
+            StoreError::Corrupt { table, key: key.clone(), reason: reason.clone() }
+        }
+        other => StoreError::corrupt("objects", key, other),
+    })
+}
+
+/// One object's result: `None` when it is gone since the scan.
+fn compute_one<S: Stage>(
+    stage: &S,
+    ctx: &S::Ctx,
+    want: &S::Params,
+    l: &Loaded<'_>,
+) -> Option<Result<S::Output, StageError>> {
+    if l.gone {
+        return None;
+    }
+    let mut input = Inputs::new(l.key, l.hash);
+    let read = (|| -> Result<(), StageError> {
+        if let Some(m) = &l.mesh {
+            input.mesh = Some(m.as_ref().map_err(|e| failure(e, l.key))?);
+        }
+        if let Some(g) = &l.grasps {
+            input.grasps = Some(g.as_ref().map_err(|e| failure(e, l.key))?);
+        }
+        if let Some(g) = &l.sdf {
+            let guard = g.as_ref().map_err(|e| failure(e, l.key))?;
+            input.sdf = Some(guard.record()?);
+        }
+        Ok(())
+    })();
+    Some(read.and_then(|()| stage.compute(ctx, want, &input)))
+}
+
+/// Runs one per-object stage over every object that lacks a current record.
+pub fn run<S: Stage>(
+    stage: &S,
+    store: &Store,
+    opts: &BuildOptions,
+    progress: &dyn Progress,
+    report: &mut BuildReport,
+) -> Result<(), StoreError> {
+    let name = stage.name();
+    let ctx = match stage.prepare(store, opts) {
+        Ok(c) => c,
+        Err(StageError::Store(e)) => return Err(e),
+        Err(e) => {
+            report.errors.push((name, e));
+            return Ok(());
+        }
+    };
+    let want = stage.params(opts);
+    let mut counts = StageCounts { stage: name, ..StageCounts::default() };
+    // Decide what to do from one snapshot.
+    let todo: Vec<(String, [u8; 32])> = {
+        let r = store.read()?;
+        let mut todo = Vec::new();
+        for o in r.objects()? {
+            match status(stage, &want, &r, &o)? {
+                Status::Current => counts.up_to_date += 1,
+                Status::Waiting => counts.waiting += 1,
+                Status::Todo => todo.push((o.key, o.content_hash)),
+            }
+        }
+        todo
+    };
+    progress.start(name, todo.len() as u64);
+    let batch = match stage.shape() {
+        Shape::Batched => 2 * rayon::current_num_threads().max(1),
+        Shape::OneAtATime => 1,
+    };
+    for chunk in todo.chunks(batch) {
+        let results: Vec<Option<Result<S::Output, StageError>>> = {
+            let r = store.read()?;
+            let sdfs = r.sdfs()?;
+            let loaded = chunk
+                .iter()
+                .map(|(k, h)| load(&r, &sdfs, k, *h, stage.needs()))
+                .collect::<Result<Vec<_>, _>>()?;
+            match stage.shape() {
+                Shape::Batched => {
+                    loaded.par_iter().map(|l| compute_one(stage, &ctx, &want, l)).collect()
+                }
+                Shape::OneAtATime => {
+                    loaded.iter().map(|l| compute_one(stage, &ctx, &want, l)).collect()
+                }
+            }
+        };
+        for ((key, hash), result) in chunk.iter().zip(results) {
+            match result {
+                None => {}
+                Some(Ok(out)) => {
+                    if commit_if_current(store, key, hash, |tx| stage.put(tx, key, &out))? {
+                        counts.computed += 1;
+                    }
+                }
+                Some(Err(error)) => {
+                    report.failed.push(StageFailure { key: key.clone(), stage: name, error })
+                }
+            }
+            progress.advance(1);
+        }
+    }
+    progress.finish();
+    report.stages.push(counts);
+    Ok(())
+}
