@@ -12,3 +12,4 @@ mod sdf;
 mod shard;
 mod similar;
 mod store;
+mod tidy;

@@ -53,3 +53,31 @@ fn a_release_survives_growth_rebuilds_and_removals() {
     assert_eq!(o.status.code(), Some(1));
     assert!(stderr(&o).contains("release list"), "{}", stderr(&o));
 }
+
+/// The store itself refuses a second release of one name, whoever asks (the command line, the
+/// Python package, the viewer): the first one stays as it was.
+#[test]
+fn the_store_refuses_to_overwrite_a_release() {
+    use dexnet::store::{Store, StoreError};
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("d.redb");
+    let store = Store::create(&db).unwrap();
+    let snapshot = store.read().unwrap();
+    let mut tx = store.write().unwrap();
+    let first = tx.create_release(&snapshot, "v1", Some("first"), false, 1).unwrap();
+    tx.commit().unwrap();
+    let snapshot = store.read().unwrap();
+    let mut tx = store.write().unwrap();
+    let again = tx.create_release(&snapshot, "v1", Some("second"), true, 2);
+    assert!(
+        matches!(&again, Err(StoreError::ReleaseExists { name, .. }) if name == "v1"),
+        "{again:?}"
+    );
+    drop(tx);
+    assert_eq!(store.read().unwrap().release("v1").unwrap(), Some(first));
+    for bad in ["", "a/b", "tab\there"] {
+        let mut tx = store.write().unwrap();
+        let r = tx.create_release(&snapshot, bad, None, false, 3);
+        assert!(matches!(r, Err(StoreError::BadReleaseName { .. })), "{bad:?}: {r:?}");
+    }
+}

@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use anyhow::{anyhow, bail};
+use anyhow::anyhow;
 use serde_json::json;
 
 use crate::records::{self, v1};
@@ -86,17 +86,8 @@ fn print(doc: &serde_json::Value, json_out: bool) -> anyhow::Result<()> {
 pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     match &args.action {
         Action::Create { name, note, with_sdf, json: j } => {
-            if name.is_empty() || name.chars().any(|c| c.is_control() || c == '/') {
-                bail!("release name {name:?} must be non-empty, without '/' or control characters");
-            }
             let store = Store::open(db, Access::Write)?;
             let snapshot = store.read()?;
-            if snapshot.release(name)?.is_some() {
-                bail!(
-                    "release {name} already exists in {}; releases never change, pick another name",
-                    db.display()
-                );
-            }
             let now = std::time::SystemTime::now()
                 .duration_since(std::time::UNIX_EPOCH)
                 .map(|d| d.as_secs())

@@ -74,7 +74,7 @@ impl Sampled {
             (r.too_thin, "the object is thinner than the grid resolves"),
             (r.duplicate, "further candidates duplicated grasps already kept"),
         ];
-        reasons.sort_by(|a, b| b.0.cmp(&a.0));
+        reasons.sort_by_key(|r| std::cmp::Reverse(r.0));
         Some(format!(
             "{} of {wanted} grasps after {} candidates: mostly {} ({} of {})",
             self.grasps.len(),

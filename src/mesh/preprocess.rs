@@ -177,11 +177,13 @@ pub fn canonicalize(mesh: &TriMesh, scanned: bool) -> Result<Canonical, Preproce
     let area = mesh.area();
     // Everything the record stores must be finite, or reading the object back would fail.
     let finite = |v: &[Real]| v.iter().all(|c| c.is_finite());
-    if !(scale.is_finite() && scale > 0.0)
-        || !finite(m.as_slice())
-        || !mesh.vertices.iter().all(|p| finite(p.coords.as_slice()))
-        || !(area.is_finite() && signed.is_finite())
-    {
+    let all_finite = scale.is_finite()
+        && scale > 0.0
+        && finite(m.as_slice())
+        && mesh.vertices.iter().all(|p| finite(p.coords.as_slice()))
+        && area.is_finite()
+        && signed.is_finite();
+    if !all_finite {
         return Err(PreprocessError::OutOfRange("the rescaled mesh is not finite"));
     }
     Ok(Canonical {

@@ -312,7 +312,7 @@ pub fn run(
         let obj = load(&r, &sim, key)?;
         let pf = obj.pf().unwrap_or_default();
         let best_pf = pf.iter().copied().fold(0.0, f64::max);
-        if !(best_pf > 0.0) {
+        if best_pf.is_nan() || best_pf <= 0.0 {
             skipped.push((key.clone(), "no candidate has a positive stored P_F".to_string()));
             progress.advance(1);
             continue;

@@ -33,7 +33,7 @@ impl Default for QualityOptions {
 
 /// Everything a build runs with. What each stage's records depend on is derived from this by
 /// the stage itself (`Stage::params`), once.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Default)]
 pub struct BuildOptions {
     /// Stage names to run (`None`: every registered stage), in registry order whatever the order
     /// given.
@@ -50,22 +50,6 @@ pub struct BuildOptions {
     pub refit_pca: bool,
     /// The build seed: every random stream derives from it and the object's content hash.
     pub seed: u64,
-}
-
-impl Default for BuildOptions {
-    fn default() -> Self {
-        BuildOptions {
-            stages: None,
-            sdf: SdfParams::default(),
-            gripper: Gripper::default(),
-            sampler: SamplerParams::default(),
-            quality: QualityOptions::default(),
-            features: DepthmapParams::default(),
-            model: None,
-            refit_pca: false,
-            seed: 0,
-        }
-    }
 }
 
 impl BuildOptions {

@@ -454,9 +454,9 @@ pub fn run<S: Stage>(
             match result {
                 None => {}
                 Some(Ok(out)) => {
-                    if commit_if_current(store, key, hash, |tx| stage.put(tx, key, &out))? {
-                        counts.computed += 1;
-                    }
+                    let committed =
+                        commit_if_current(store, key, hash, |tx| stage.put(tx, key, &out))?;
+                    counts.computed += committed as usize;
                 }
                 Some(Err(error)) => {
                     report.failed.push(StageFailure { key: key.clone(), stage: name, error })

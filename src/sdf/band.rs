@@ -478,6 +478,7 @@ struct FieldPtr {
 }
 // SAFETY: tasks only touch disjoint rows through it (see `sweep`).
 unsafe impl Send for FieldPtr {}
+// SAFETY: as for `Send`: concurrent tasks write disjoint rows and read nothing another writes.
 unsafe impl Sync for FieldPtr {}
 
 /// Eight octant sweeps (Danielsson's vector propagation): for each sign pattern `(di, dj, dk)`

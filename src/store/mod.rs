@@ -30,6 +30,10 @@ pub const CACHE_BYTES: usize = 128 << 20;
 /// Upper bound on one decompressed mesh record (a 10-million-face mesh is about 600 MB).
 pub const MAX_MESH_BYTES: usize = 4 << 30;
 
+/// Every record of a table by key, each read on its own: one corrupt record is an error beside
+/// its key, not the end of the listing.
+pub type Listing<T> = Vec<(String, Result<T, StoreError>)>;
+
 /// Why the database could not be opened, read or written.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -58,6 +62,10 @@ pub enum StoreError {
         "database {path} has schema version {found}, newer than this dexnet understands ({current}): use a newer dexnet"
     )]
     TooNew { path: PathBuf, found: u32, current: u32 },
+    #[error("release {name} already exists in {path}; releases never change, pick another name")]
+    ReleaseExists { path: PathBuf, name: String },
+    #[error("release name {name:?} must be non-empty, without '/' or control characters")]
+    BadReleaseName { name: String },
     #[error("record {key:?} in table {table} is corrupt: {reason}")]
     Corrupt { table: &'static str, key: String, reason: String },
     #[error("database error: {0}")]
@@ -478,9 +486,7 @@ impl ReadTx {
     }
 
     /// Every object key, with its record's validation result (for `check`).
-    pub fn objects_checked(
-        &self,
-    ) -> Result<Vec<(String, Result<v1::ObjectRecord, StoreError>)>, StoreError> {
+    pub fn objects_checked(&self) -> Result<Listing<v1::ObjectRecord>, StoreError> {
         let t = self.txn.open_table(tables::OBJECTS)?;
         let mut out = Vec::new();
         for item in t.iter()? {
@@ -521,14 +527,14 @@ impl ReadTx {
         }
         // Validated in place: listing stages needs only whether the labels are there, not a
         // copy of every grasp (`ls` asks this for every object).
-        if let Some(t) = open_optional(&self.txn, tables::GRASPS)? {
-            if let Some(v) = t.get(key)? {
-                let set: &v1::ArchivedGraspSetRecord = records::access(v.value())
-                    .map_err(|e| StoreError::corrupt("grasps", key, e))?;
-                out.push("grasps");
-                if set.quality.is_some() {
-                    out.push("quality");
-                }
+        if let Some(t) = open_optional(&self.txn, tables::GRASPS)?
+            && let Some(v) = t.get(key)?
+        {
+            let set: &v1::ArchivedGraspSetRecord =
+                records::access(v.value()).map_err(|e| StoreError::corrupt("grasps", key, e))?;
+            out.push("grasps");
+            if set.quality.is_some() {
+                out.push("quality");
             }
         }
         if open_optional(&self.txn, tables::FEATURES)?
@@ -584,9 +590,7 @@ impl ReadTx {
     }
 
     /// Every embedding record, in key order, each validated on its own.
-    pub fn embeddings(
-        &self,
-    ) -> Result<Vec<(String, Result<v1::EmbeddingRecord, StoreError>)>, StoreError> {
+    pub fn embeddings(&self) -> Result<Listing<v1::EmbeddingRecord>, StoreError> {
         match open_optional(&self.txn, tables::EMBEDDINGS)? {
             Some(t) => embeddings_in(&t),
             None => Ok(Vec::new()),
@@ -741,7 +745,7 @@ fn keys_of<V: redb::Value + 'static>(
 /// Every record of an embeddings table, in key order, each validated on its own.
 fn embeddings_in(
     t: &impl ReadableTable<&'static str, tables::Rec<tables::EmbeddingV1>>,
-) -> Result<Vec<(String, Result<v1::EmbeddingRecord, StoreError>)>, StoreError> {
+) -> Result<Listing<v1::EmbeddingRecord>, StoreError> {
     let mut out = Vec::new();
     for item in t.iter()? {
         let (k, v) = item?;
@@ -933,7 +937,8 @@ impl WriteTx<'_> {
     }
 
     /// Freezes the current contents (as `snapshot` sees them) as release `name`: every record
-    /// goes into `blobs` under its BLAKE3 hash (once, however many releases share it).
+    /// goes into `blobs` under its BLAKE3 hash (once, however many releases share it). A name
+    /// already taken is refused ([`StoreError::ReleaseExists`]): releases never change.
     pub fn create_release(
         &mut self,
         snapshot: &ReadTx,
@@ -942,6 +947,17 @@ impl WriteTx<'_> {
         with_sdf: bool,
         created_unix: u64,
     ) -> Result<v1::ReleaseRecord, StoreError> {
+        if name.is_empty() || name.chars().any(|c| c.is_control() || c == '/') {
+            return Err(StoreError::BadReleaseName { name: name.to_string() });
+        }
+        // Releases never change: a name is taken once, in this transaction's own view, so two
+        // writers cannot both create it (redb serialises write transactions).
+        if self.txn.open_table(tables::RELEASES)?.get(name)?.is_some() {
+            return Err(StoreError::ReleaseExists {
+                path: self.store.path.clone(),
+                name: name.to_string(),
+            });
+        }
         let mut blobs = self.txn.open_table(tables::BLOBS)?;
         let mut put = |bytes: &[u8]| -> Result<[u8; 32], StoreError> {
             let h: [u8; 32] = blake3::hash(bytes).into();
@@ -1026,9 +1042,7 @@ impl WriteTx<'_> {
     }
 
     /// Every embedding record as this transaction sees it, in key order.
-    pub fn embeddings(
-        &self,
-    ) -> Result<Vec<(String, Result<v1::EmbeddingRecord, StoreError>)>, StoreError> {
+    pub fn embeddings(&self) -> Result<Listing<v1::EmbeddingRecord>, StoreError> {
         embeddings_in(&self.txn.open_table(tables::EMBEDDINGS)?)
     }
 
