@@ -6,8 +6,8 @@ use std::path::Path;
 use anyhow::anyhow;
 use serde_json::json;
 
-use crate::records::{self, v1};
-use crate::store::{Access, ReadTx, Store};
+use crate::pipeline::release;
+use crate::store::{Access, Store};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -42,30 +42,6 @@ enum Action {
     },
 }
 
-/// Counts of grasps and labelled grasps in a release.
-fn summary(r: &ReadTx, rel: &v1::ReleaseRecord) -> anyhow::Result<serde_json::Value> {
-    let (mut grasps, mut labelled) = (0usize, 0usize);
-    for e in &rel.objects {
-        if let Some(h) = &e.grasps {
-            let set: v1::GraspSetRecord = records::from_bytes(&r.blob(h)?)?;
-            grasps += set.grasps.len();
-            labelled += set.quality.as_ref().map_or(0, |q| q.labels.len());
-        }
-    }
-    Ok(json!({
-        "name": rel.name,
-        "note": rel.note,
-        "generation": rel.generation,
-        "tool_version": rel.tool_version,
-        "created_unix": rel.created_unix,
-        "with_sdf": rel.with_sdf,
-        "objects": rel.objects.len(),
-        "grasps": grasps,
-        "labelled_grasps": labelled,
-        "digest": blake3::Hash::from(rel.digest).to_hex().to_string(),
-    }))
-}
-
 fn print(doc: &serde_json::Value, json_out: bool) -> anyhow::Result<()> {
     if json_out {
         return super::output::json(doc);
@@ -87,31 +63,17 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     match &args.action {
         Action::Create { name, note, with_sdf, json: j } => {
             let store = Store::open(db, Access::Write)?;
-            let snapshot = store.read()?;
-            let now = std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .map(|d| d.as_secs())
-                .unwrap_or(0);
-            let mut tx = store.write()?;
-            let rel = tx.create_release(&snapshot, name, note.as_deref(), *with_sdf, now)?;
-            tx.commit()?;
-            store.sync()?;
-            let r = store.read()?;
-            print(&summary(&r, &rel)?, *j)?;
+            let rel = release::create(&store, name, note.as_deref(), *with_sdf)?;
+            print(&serde_json::to_value(rel)?, *j)?;
         }
         Action::List { json: j } => {
             let store = Store::open(db, Access::Read)?;
-            let r = store.read()?;
-            let docs = r
-                .releases()?
-                .iter()
-                .map(|rel| summary(&r, rel))
-                .collect::<anyhow::Result<Vec<_>>>()?;
+            let docs = release::list(&store.read()?)?;
             if *j {
                 super::output::json(&json!({ "releases": docs }))?;
             } else {
                 for d in &docs {
-                    print(d, false)?;
+                    print(&serde_json::to_value(d)?, false)?;
                 }
                 if docs.is_empty() {
                     super::output::lines("no releases; `dexnet release create NAME` makes one\n")?;
@@ -124,7 +86,7 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
             let rel = r.release(name)?.ok_or_else(|| {
                 anyhow!("no release {name:?} in {}; `dexnet release list` lists them", db.display())
             })?;
-            print(&summary(&r, &rel)?, *j)?;
+            print(&serde_json::to_value(release::summary(&r, &rel)?)?, *j)?;
         }
     }
     Ok(0)
