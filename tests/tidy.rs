@@ -156,3 +156,24 @@ fn the_schema_document_lists_exactly_the_store_tables() {
         "schema/v1.md's table list (left: src/store/tables.rs, right: the document)"
     );
 }
+
+#[test]
+fn only_the_command_line_uses_anyhow_and_only_records_derive_rkyv() {
+    let mut bad = Vec::new();
+    for f in rust_files(&root().join("src")) {
+        let r = rel(&f);
+        for (n, line) in shipped_lines(&f) {
+            let cli = r.starts_with("src/cli/") || r == "src/main.rs";
+            if !cli && line.contains("anyhow") {
+                bad.push(format!("{r}:{n} uses anyhow (library errors are thiserror enums)"));
+            }
+            if !r.starts_with("src/records/")
+                && line.contains("derive(")
+                && line.contains("Archive")
+            {
+                bad.push(format!("{r}:{n} derives rkyv's Archive (only records/ do)"));
+            }
+        }
+    }
+    assert!(bad.is_empty(), "{}", bad.join("\n"));
+}
