@@ -253,11 +253,9 @@ fn killed_import_leaves_a_database_that_checks() {
     for (trial, frac) in [0.3, 0.6, 0.9].into_iter().enumerate() {
         let mut child = spawn(&db);
         std::thread::sleep(full.mul_f64(frac));
-        // While the import writes, a reader either sees a snapshot or is told the file is busy.
+        // While the import writes, a reader sees a snapshot.
         let ls = run_dexnet(&db, &["ls", "--json"]);
-        if !ls.status.success() {
-            assert!(stderr(&ls).contains("busy"), "{}", stderr(&ls));
-        }
+        assert!(ls.status.success(), "{}", stderr(&ls));
         let _ = child.kill(); // SIGKILL
         let _ = child.wait();
         let o = run_dexnet(&db, &["check", "--json"]);

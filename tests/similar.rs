@@ -161,61 +161,77 @@ fn a_missing_runtime_says_how_to_install_it() {
 }
 
 #[test]
-fn readers_during_a_build_see_a_snapshot_or_are_told_it_is_busy() {
+fn readers_answer_during_a_build() {
     let dir = tempfile::tempdir().unwrap();
     let db = built(dir.path(), "d.redb");
-    // Rebuild everything with another seed while readers come and go.
-    let mut args = vec![
-        "--db".to_string(),
-        db.display().to_string(),
-        "build".into(),
-        "--seed".into(),
-        "9".into(),
+    // Rebuild the grasps and labels with another seed and many samples (a build of minutes)
+    // while readers come and go.
+    let args = [
+        "--db",
+        db.to_str().unwrap(),
+        "build",
+        "--seed",
+        "9",
+        "--grasps",
+        "20",
+        "--samples",
+        "50000",
+        "--sdf-dim",
+        "48",
+        "--jobs",
+        "1",
     ];
-    args.extend(FAST.iter().map(|s| s.to_string()));
     let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_dexnet"))
-        .args(&args)
+        .args(args)
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    // Let the build open the file first: a writer that finds a reader holding it is told it
-    // is busy, too.
-    std::thread::sleep(std::time::Duration::from_millis(700));
+    std::thread::sleep(std::time::Duration::from_millis(300));
     let csv = dir.path().join("g.csv");
-    let readers: [Vec<&str>; 4] = [
-        vec!["ls", "--json"],
-        vec!["show", "meshes/box_04x06x10", "--json"],
+    let others: [Vec<&str>; 3] = [
         vec!["similar", "meshes/box_04x06x10", "--json"],
         vec!["export", "--format", "csv", "--out", csv.to_str().unwrap(), "--force"],
+        vec!["check", "--json"],
     ];
-    let mut rounds = 0;
-    while child.try_wait().unwrap().is_none() && rounds < 20 {
-        for r in &readers {
+    for round in 0..20 {
+        for r in [vec!["ls", "--json"], vec!["show", "meshes/box_04x06x10", "--json"]] {
             let t0 = std::time::Instant::now();
-            let o = run_dexnet(&db, r);
+            let o = run_dexnet(&db, &r);
+            let took = t0.elapsed();
+            assert!(o.status.success(), "`dexnet {}` during a build: {}", r.join(" "), stderr(&o));
             assert!(
-                t0.elapsed() < std::time::Duration::from_secs(20),
-                "`dexnet {}` hung",
+                took < std::time::Duration::from_secs(2),
+                "`dexnet {}` took {took:?} during a build",
                 r.join(" ")
             );
-            if !o.status.success() {
-                let err = stderr(&o);
-                assert!(
-                    err.contains("busy") && err.lines().count() == 1,
-                    "`dexnet {}`: {err}",
-                    r.join(" ")
-                );
-            } else if r[0] == "ls" {
-                // A snapshot: every listed object is whole (its stages form a prefix of the pipeline).
+            if r[0] == "ls" {
+                // A snapshot: every listed object is whole.
                 for obj in json(&o)["objects"].as_array().unwrap() {
                     assert_eq!(obj["stages"][0], "mesh", "{obj}");
                 }
             }
         }
-        rounds += 1;
+        if round % 5 == 0 {
+            for r in &others {
+                let o = run_dexnet(&db, r);
+                assert!(
+                    o.status.success(),
+                    "`dexnet {}` during a build: {}",
+                    r.join(" "),
+                    stderr(&o)
+                );
+            }
+        }
     }
-    let out = child.wait_with_output().unwrap();
-    assert!(out.status.success(), "the build failed: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "the build ended before the readers were done: make it longer"
+    );
+    // A second writer is still refused at once, naming the reason.
+    let o = run_dexnet(&db, &["build"]);
+    assert!(!o.status.success() && stderr(&o).contains("busy"), "{}", stderr(&o));
+    let _ = child.kill();
+    let _ = child.wait();
     assert_eq!(json(&run_dexnet(&db, &["check", "--json"]))["ok"], true);
 }

@@ -20,6 +20,9 @@ pub struct Args {
     /// Worker threads (default: one per core).
     #[arg(long, short = 'j')]
     jobs: Option<usize>,
+    /// Build only the objects whose keys match these globs (`*`, `?`; repeat or comma-separate).
+    #[arg(long, value_name = "GLOB", value_delimiter = ',')]
+    objects: Vec<String>,
     /// Stages to run, comma-separated (default: all).
     #[arg(long, value_delimiter = ',', value_parser = clap::builder::PossibleValuesParser::new(stages::names()))]
     stages: Vec<String>,
@@ -94,6 +97,7 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     };
     let opts = BuildOptions {
         stages: (!args.stages.is_empty()).then(|| args.stages.clone()),
+        objects: args.objects.clone(),
         sdf: SdfParams { dim: args.sdf_dim, padding: args.sdf_padding },
         gripper: Gripper { max_width: args.gripper_width },
         sampler: SamplerParams {
@@ -124,10 +128,20 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         pool = pool.num_threads(j);
     }
     let pool = pool.build().context("starting the worker threads")?;
-    let bar = super::progress::Bar::new(args.json);
+    let bar = super::progress::Bar::new(args.json).stop_on_ctrl_c();
     let start = std::time::Instant::now();
     let report = pool.install(|| build::run(&store, &opts, &bar))?;
     let seconds = start.elapsed().as_secs_f64();
+    if !report.unmatched.is_empty() {
+        let keys = store.read()?.objects()?;
+        let hint =
+            crate::keys::suggestion(&report.unmatched[0], keys.iter().map(|o| o.key.as_str()));
+        anyhow::bail!(
+            "no object matches --objects {}{hint}; `dexnet ls` lists the keys",
+            report.unmatched.join(",")
+        );
+    }
+    let short = report.shortfalls.as_ref().filter(|s| s.short > 0);
     if args.json {
         let stages: Vec<_> = report
             .stages
@@ -144,8 +158,15 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
             .iter()
             .map(|(s, e)| json!({"stage": s, "error": e.to_string()}))
             .collect();
-        let mut doc =
-            json!({"stages": stages, "failed": failed, "errors": errors, "seconds": seconds});
+        let mut doc = json!({"objects": report.objects, "stages": stages, "failed": failed,
+            "errors": errors, "stopped": report.stopped, "seconds": seconds});
+        if let Some(s) = &report.shortfalls {
+            doc["grasps"] = json!({
+                "wanted": s.wanted, "sampled": s.sampled, "short": s.short, "none": s.none,
+                "below_two_thirds": s.far_short,
+                "reasons": s.reasons.iter().map(|(r, n)| json!({"reason": r.code(), "objects": n, "advice": r.advice()})).collect::<Vec<_>>(),
+            });
+        }
         if let Some(p) = &shard_path {
             doc["shard"] = json!(p.display().to_string());
         }
@@ -171,7 +192,27 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
                 }
             ));
         }
-        t.push_str(&format!("{} failed, {seconds:.1} s\n", report.failed.len()));
+        if let Some(s) = short {
+            t.push_str(&format!(
+                "{} of {} objects have fewer than {} grasps ({} none, {} fewer than {}):\n",
+                s.short,
+                s.sampled,
+                s.wanted,
+                s.none,
+                s.far_short,
+                (2 * s.wanted).div_ceil(3)
+            ));
+            for (r, n) in &s.reasons {
+                t.push_str(&format!("  {n} mostly {}\n", r.advice()));
+            }
+            t.push_str("  `dexnet ls --where 'grasps<N'` lists them\n");
+        }
+        t.push_str(&format!(
+            "{} objects, {} failed{}, {seconds:.1} s\n",
+            report.objects,
+            report.failed.len(),
+            if short.is_some() { ", some short of grasps (above)" } else { "" }
+        ));
         if let Some(p) = &shard_path {
             t.push_str(&format!(
                 "shard written to {}; fold it in with `dexnet merge`\n",
@@ -179,6 +220,12 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
             ));
         }
         super::output::lines(&t)?;
+    }
+    if report.stopped {
+        eprintln!(
+            "dexnet: build stopped (Ctrl-C); finished objects are kept: run the same `dexnet build` again to resume"
+        );
+        return Ok(130);
     }
     Ok(if report.failed.is_empty() && report.errors.is_empty() { 0 } else { 1 })
 }

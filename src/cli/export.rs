@@ -26,8 +26,30 @@ enum Format {
     Mesh,
 }
 
+impl Format {
+    /// The extension of the one file a format writes (the others write a folder).
+    fn extension(self) -> Option<&'static str> {
+        match self {
+            Format::Csv => Some("csv"),
+            Format::Npz => Some("npz"),
+            _ => None,
+        }
+    }
+
+    fn name(self) -> &'static str {
+        match self {
+            Format::Csv => "csv",
+            Format::Npz => "npz",
+            Format::Acronym => "acronym",
+            Format::Graspnet => "graspnet",
+            Format::Mesh => "mesh",
+        }
+    }
+}
+
 #[derive(clap::Args, Debug)]
 pub struct Args {
+    /// What to write (csv and npz write one file; the others a folder of files).
     #[arg(long, value_enum)]
     format: Format,
     /// Output file (csv, npz) or folder (acronym, graspnet, mesh).
@@ -51,11 +73,33 @@ pub struct Args {
     /// Replace an existing output.
     #[arg(long)]
     force: bool,
+    /// Print one JSON document.
     #[arg(long)]
     json: bool,
 }
 
+/// Refuses an output name that says another format than the one asked for.
+fn check_out_name(format: Format, out: &Path) -> anyhow::Result<()> {
+    let ext = out.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+    let known = ["csv", "npz", "h5", "hdf5", "npy", "obj"];
+    match (format.extension(), ext.as_deref()) {
+        (Some(want), Some(got)) if got != want => bail!(
+            "--out {} ends in .{got}, but --format {} writes a .{want} file: name it {} or choose the format its name says",
+            out.display(),
+            format.name(),
+            out.with_extension(want).display()
+        ),
+        (None, Some(got)) if known.contains(&got) => bail!(
+            "--out {} ends in .{got}, but --format {} writes a folder: give a folder name",
+            out.display(),
+            format.name()
+        ),
+        _ => Ok(()),
+    }
+}
+
 pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
+    check_out_name(args.format, &args.out)?;
     if args.out.exists() && !args.force {
         bail!("{} already exists; pass --force to replace it", args.out.display());
     }
@@ -75,6 +119,35 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         let r = store.read()?;
         source::load(&r, &sel)?
     };
+    let grasps: usize = objects.iter().map(|o| o.grasps.len()).sum();
+    if objects.is_empty() {
+        let all = store.read()?.objects()?;
+        let hint = match &args.objects {
+            Some(p) => crate::keys::suggestion(p, all.iter().map(|o| o.key.as_str())),
+            None => String::new(),
+        };
+        bail!(
+            "nothing to export: {}{hint}; nothing was written",
+            match (&args.objects, &args.release) {
+                (Some(p), _) => format!("no object matches --objects {p:?}"),
+                (None, Some(r)) => format!("release {r} holds no object"),
+                (None, None) => format!("{} holds no object; `dexnet import` some", db.display()),
+            }
+        );
+    }
+    if grasps == 0 && args.format != Format::Mesh {
+        bail!(
+            "nothing to export: {}; nothing was written",
+            if let Some(x) = args.min_pf {
+                format!("no grasp of the {} objects has P_F at least {x}", objects.len())
+            } else {
+                format!(
+                    "none of the {} objects has grasps yet: run `dexnet build` first",
+                    objects.len()
+                )
+            }
+        );
+    }
     let opts = ExportOptions { pf_threshold: args.pf_threshold, ..ExportOptions::default() };
     let name = args
         .out
@@ -118,7 +191,6 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     }
     std::fs::rename(&tmp, &args.out)
         .with_context(|| format!("cannot move the export into {}", args.out.display()))?;
-    let grasps: usize = objects.iter().map(|o| o.grasps.len()).sum();
     if args.json {
         super::output::json(
             &json!({"out": args.out.display().to_string(), "objects": objects.len(), "grasps": grasps}),

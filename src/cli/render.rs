@@ -17,7 +17,7 @@ pub struct Args {
     /// The PNG file to write.
     #[arg(long)]
     out: PathBuf,
-    /// How many of the best grasps to draw.
+    /// How many of the best grasps to draw (0: the object alone, also before a build).
     #[arg(long, default_value_t = 10)]
     grasps: usize,
     /// Image width and height in pixels.
@@ -49,15 +49,15 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     }
     let store = Store::open(db, Access::Read)?;
     let r = store.read()?;
-    let o = r.object(&args.key)?.ok_or_else(|| {
-        anyhow!("no object {:?} in {}; `dexnet ls` lists the keys", args.key, db.display())
-    })?;
+    let o = r.require_object(&args.key)?;
     let mesh = r.mesh(&o.key)?.ok_or_else(|| anyhow!("object {} has no mesh", o.key))?;
     let mut marks: Vec<(u32, GraspMark)> = Vec::new();
+    let mut sampled = false;
     if let Some(set) = r.grasps(&o.key)?.filter(|s| s.content_hash == o.content_hash) {
         let pf = |i: usize| {
             set.quality.as_ref().and_then(|q| q.labels.get(i)).map_or(f64::NAN, |l| l.pf)
         };
+        sampled = true;
         marks = set
             .grasps
             .iter()
@@ -79,6 +79,19 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
             marks.sort_by(|a, b| b.1.score.total_cmp(&a.1.score).then(a.0.cmp(&b.0)));
         }
         marks.truncate(args.grasps);
+    }
+    if marks.is_empty() && args.grasps > 0 && sampled {
+        bail!(
+            "object {} got no grasps (`dexnet show {}` says why); pass --grasps 0 to draw the object alone; nothing was written",
+            o.key,
+            o.key
+        );
+    }
+    if marks.is_empty() && args.grasps > 0 {
+        bail!(
+            "object {} has no grasps yet: run `dexnet build` first (or pass --grasps 0 to draw the object alone); nothing was written",
+            o.key
+        );
     }
     let opts = PictureOptions {
         width: args.width,

@@ -9,9 +9,10 @@ use crate::store::{Access, Store};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// Object keys.
-    #[arg(required = true)]
+    /// Object keys or globs (`'psb/*'`; quote them so the shell leaves them alone).
+    #[arg(required = true, value_name = "KEY|GLOB")]
     keys: Vec<String>,
+    /// Print one JSON document.
     #[arg(long)]
     json: bool,
 }
@@ -22,7 +23,12 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     if args.json {
         super::output::json(&json!({ "removed": removed }))?;
     } else {
-        super::output::lines(&format!("removed {}\n", removed.join(", ")))?;
+        super::output::lines(&format!(
+            "removed {} object{}: {}\n`dexnet compact` gives the space back to the disk\n",
+            removed.len(),
+            if removed.len() == 1 { "" } else { "s" },
+            removed.join(", ")
+        ))?;
     }
     Ok(0)
 }

@@ -2,7 +2,6 @@
 
 use std::path::Path;
 
-use anyhow::anyhow;
 use serde_json::json;
 
 use super::output::vec3;
@@ -48,9 +47,7 @@ pub struct Args {
 pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     let store = Store::open(db, Access::Read)?;
     let r = store.read()?;
-    let o = r.object(&args.key)?.ok_or_else(|| {
-        anyhow!("no object {:?} in {}; `dexnet ls` lists the keys", args.key, db.display())
-    })?;
+    let o = r.require_object(&args.key)?;
     let stages = r.stages(&o.key)?;
     let s = &o.stats;
     let sdfs = r.sdfs()?;

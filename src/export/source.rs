@@ -2,6 +2,7 @@
 //! release (whose frozen blobs never change), filtered by key pattern and minimum P_F.
 
 use super::{ExportGrasp, ExportObject, ExportSdf};
+use crate::keys::glob_match;
 use crate::records::{self, v1};
 use crate::store::{MAX_MESH_BYTES, ObjectBytes, ReadTx, StoreError};
 
@@ -29,29 +30,6 @@ pub enum SourceError {
     NoGrids(String),
     #[error(transparent)]
     Store(#[from] StoreError),
-}
-
-/// `*` and `?` glob matching over whole keys.
-pub fn glob_match(pattern: &str, key: &str) -> bool {
-    let (p, k): (Vec<char>, Vec<char>) = (pattern.chars().collect(), key.chars().collect());
-    let (mut pi, mut ki, mut star, mut mark) = (0, 0, None, 0);
-    while ki < k.len() {
-        if pi < p.len() && (p[pi] == '?' || p[pi] == k[ki]) {
-            pi += 1;
-            ki += 1;
-        } else if pi < p.len() && p[pi] == '*' {
-            star = Some(pi);
-            mark = ki;
-            pi += 1;
-        } else if let Some(s) = star {
-            pi = s + 1;
-            mark += 1;
-            ki = mark;
-        } else {
-            return false;
-        }
-    }
-    p[pi..].iter().all(|&c| c == '*')
 }
 
 /// The objects to export, in key order.
@@ -145,19 +123,4 @@ fn convert(b: ObjectBytes, sel: &Selection) -> Result<ExportObject, SourceError>
         sdf,
         embedding: None,
     })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::glob_match;
-
-    #[test]
-    fn globs() {
-        assert!(glob_match("psb/*", "psb/1298"));
-        assert!(glob_match("*", "kit/CeylonTea"));
-        assert!(glob_match("ycb/?anana", "ycb/banana"));
-        assert!(!glob_match("psb/*", "kit/psb"));
-        assert!(glob_match("*/box_*", "meshes/box_04x06x10"));
-        assert!(!glob_match("*/box_*", "meshes/sphere"));
-    }
 }

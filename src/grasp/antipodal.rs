@@ -60,27 +60,108 @@ pub struct Sampled {
     pub rejected: Rejections,
 }
 
+/// The reasons a candidate is thrown away, as the build's summary groups objects short of
+/// grasps by them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Reason {
+    TooWide,
+    Missed,
+    NotAntipodal,
+    TooThin,
+    Duplicate,
+}
+
+impl Reason {
+    pub const ALL: [Reason; 5] =
+        [Reason::TooWide, Reason::Missed, Reason::NotAntipodal, Reason::TooThin, Reason::Duplicate];
+
+    /// The clause the stored shortfall sentence uses (frozen: stored grasp sets carry it).
+    pub fn sentence(self) -> &'static str {
+        match self {
+            Reason::TooWide => "the object is wider than the gripper along most candidate axes",
+            Reason::Missed => "closing jaws missed the surface",
+            Reason::NotAntipodal => "contacts were not antipodal within the friction cone",
+            Reason::TooThin => "the object is thinner than the grid resolves",
+            Reason::Duplicate => "further candidates duplicated grasps already kept",
+        }
+    }
+
+    /// A short name for summaries and JSON.
+    pub fn code(self) -> &'static str {
+        match self {
+            Reason::TooWide => "too_wide",
+            Reason::Missed => "missed",
+            Reason::NotAntipodal => "not_antipodal",
+            Reason::TooThin => "too_thin",
+            Reason::Duplicate => "duplicate",
+        }
+    }
+
+    /// What to try next when most candidates fail this way.
+    pub fn advice(self) -> &'static str {
+        match self {
+            Reason::TooWide => {
+                "too wide for the gripper: build with a larger --gripper-width, or re-import \
+                 without --scanned so the object is rescaled to fit"
+            }
+            Reason::Missed => {
+                "jaws missed the surface (open or inside-out mesh?): check `dexnet show KEY` for \
+                 watertight and try a larger --sdf-dim"
+            }
+            Reason::NotAntipodal => {
+                "not antipodal within the friction cone: build with a higher --friction, or more \
+                 candidates with --grasps"
+            }
+            Reason::TooThin => "thinner than the grid resolves: build with a larger --sdf-dim",
+            Reason::Duplicate => {
+                "few distinct grasps exist on so small or simple a shape: ask for fewer --grasps"
+            }
+        }
+    }
+
+    /// The main reason a stored shortfall sentence names.
+    pub fn of_shortfall(s: &str) -> Option<Reason> {
+        let rest = s.split_once("mostly ")?.1;
+        Reason::ALL.into_iter().find(|r| rest.starts_with(r.sentence()))
+    }
+}
+
+impl Rejections {
+    fn count(&self, r: Reason) -> usize {
+        match r {
+            Reason::TooWide => self.too_wide,
+            Reason::Missed => self.missed,
+            Reason::NotAntipodal => self.not_antipodal,
+            Reason::TooThin => self.too_thin,
+            Reason::Duplicate => self.duplicate,
+        }
+    }
+
+    /// The reason most candidates were thrown away for (the first of [`Reason::ALL`] on a tie).
+    pub fn main(&self) -> Reason {
+        let mut best = Reason::TooWide;
+        for r in Reason::ALL {
+            if self.count(r) > self.count(best) {
+                best = r;
+            }
+        }
+        best
+    }
+}
+
 impl Sampled {
     /// A sentence saying why fewer grasps than wanted were found, if so.
     pub fn shortfall(&self, wanted: usize) -> Option<String> {
         if self.grasps.len() >= wanted {
             return None;
         }
-        let r = &self.rejected;
-        let mut reasons = [
-            (r.too_wide, "the object is wider than the gripper along most candidate axes"),
-            (r.missed, "closing jaws missed the surface"),
-            (r.not_antipodal, "contacts were not antipodal within the friction cone"),
-            (r.too_thin, "the object is thinner than the grid resolves"),
-            (r.duplicate, "further candidates duplicated grasps already kept"),
-        ];
-        reasons.sort_by_key(|r| std::cmp::Reverse(r.0));
+        let main = self.rejected.main();
         Some(format!(
             "{} of {wanted} grasps after {} candidates: mostly {} ({} of {})",
             self.grasps.len(),
             self.attempts,
-            reasons[0].1,
-            reasons[0].0,
+            main.sentence(),
+            self.rejected.count(main),
             self.attempts
         ))
     }

@@ -27,6 +27,11 @@ pub trait Progress: Sync {
     fn advance(&self, _n: u64) {}
     /// The phase is over.
     fn finish(&self) {}
+    /// Whether the user asked to stop (Ctrl-C): long jobs check it between units of work that
+    /// commit whole, stop there and report that they stopped.
+    fn stopped(&self) -> bool {
+        false
+    }
 }
 
 /// A [`Progress`] that ignores everything.

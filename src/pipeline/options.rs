@@ -38,6 +38,9 @@ pub struct BuildOptions {
     /// Stage names to run (`None`: every registered stage), in registry order whatever the order
     /// given.
     pub stages: Option<Vec<String>>,
+    /// `--objects`: key globs selecting the objects to build (empty: every object). Selects
+    /// work only; the records of a selected object are those of a full build.
+    pub objects: Vec<String>,
     pub sdf: SdfParams,
     pub gripper: Gripper,
     pub sampler: SamplerParams,

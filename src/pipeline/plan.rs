@@ -32,10 +32,6 @@ pub enum PlanSetupError {
     Store(#[from] StoreError),
     #[error(transparent)]
     Plan(#[from] PlanError),
-    #[error("no object {key:?} in {db}; `dexnet ls` lists the keys")]
-    NoObject { key: String, db: String },
-    #[error("no object {0:?} in the database; `dexnet ls` lists the keys")]
-    NoSuchKey(String),
     #[error("object {key} has no {what} yet: run `dexnet build`")]
     Missing { key: String, what: &'static str },
     #[error(
@@ -131,7 +127,7 @@ pub fn load_object(
     key: &str,
     embedding: Vec<f32>,
 ) -> Result<PlanObject, PlanSetupError> {
-    let o = r.object(key)?.ok_or_else(|| PlanSetupError::NoSuchKey(key.to_string()))?;
+    let o = r.require_object(key)?;
     let set = r
         .grasps(key)?
         .filter(|s| s.content_hash == o.content_hash)
@@ -425,10 +421,7 @@ pub fn plan(
     let mut obj_from_file = None;
     let (name, mesh_for_fresh, hash, embedding, exclude) = match target {
         Target::Key(key) => {
-            let o = r.object(key)?.ok_or_else(|| PlanSetupError::NoObject {
-                key: key.to_string(),
-                db: db.to_string(),
-            })?;
+            let o = r.require_object(key)?;
             let emb = sim
                 .as_ref()
                 .and_then(|s| s.embedding_of(key))

@@ -63,7 +63,6 @@ pub fn create(
     let mut tx = store.write()?;
     let rel = tx.create_release(&snapshot, name, note, with_sdf, now)?;
     tx.commit()?;
-    store.sync()?;
     summary(&store.read()?, &rel)
 }
 

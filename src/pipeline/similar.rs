@@ -33,8 +33,6 @@ pub enum QueryError {
         "database {0} has no similarity index yet: run `dexnet build` (it needs ONNX Runtime for the embedding stage)"
     )]
     NoIndex(String),
-    #[error("no object {key} in {db}")]
-    NoObject { key: String, db: String },
     #[error("object {key} has no embedding in the index yet: run `dexnet build`")]
     NotIndexed { key: String },
     #[error(
@@ -205,11 +203,7 @@ pub fn similar(
     let sim = Similarity::load(r, db)?;
     let (name, vector, exclude) = match query {
         Query::Key(key) => {
-            if r.object(key)?.is_none() {
-                return Err(
-                    QueryError::NoObject { key: key.to_string(), db: db.to_string() }.into()
-                );
-            }
+            r.require_object(key)?;
             let v = sim
                 .embedding_of(key)
                 .ok_or_else(|| QueryError::NotIndexed { key: key.to_string() })?;

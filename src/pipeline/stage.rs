@@ -12,9 +12,9 @@
 
 use rayon::prelude::*;
 
-use super::Progress;
 use super::options::BuildOptions;
 use crate::embed::model::ModelError;
+use crate::grasp::antipodal::Reason;
 use crate::mesh::TriMesh;
 use crate::records::v1::{ArchivedSdfRecord, GraspSetRecord, ObjectRecord};
 use crate::sdf::{SdfError, SdfView};
@@ -89,9 +89,34 @@ pub struct StageCounts {
     pub waiting: usize,
 }
 
+/// Objects whose grasp sets came out short of the K wanted, by the main reason.
+#[derive(Debug, Default, Clone, PartialEq, Eq)]
+pub struct Shortfalls {
+    /// K, the grasps wanted per object.
+    pub wanted: usize,
+    /// Objects with a grasp set.
+    pub sampled: usize,
+    /// Objects with fewer than K grasps.
+    pub short: usize,
+    /// Objects with no grasp at all.
+    pub none: usize,
+    /// Objects with fewer than 2/3 of K.
+    pub far_short: usize,
+    /// How many short objects each main reason accounts for, most first.
+    pub reasons: Vec<(Reason, usize)>,
+}
+
 /// What a build did, per stage.
 #[derive(Debug, Default)]
 pub struct BuildReport {
+    /// Objects the build went over (all, or those `--objects` selected).
+    pub objects: usize,
+    /// `--objects` patterns that matched no object.
+    pub unmatched: Vec<String>,
+    /// Stopped between batches (Ctrl-C): finished objects are kept, the index was not updated.
+    pub stopped: bool,
+    /// The grasp sets of the objects short of K grasps, when the grasps stage ran.
+    pub shortfalls: Option<Shortfalls>,
     pub stages: Vec<StageCounts>,
     pub failed: Vec<StageFailure>,
     /// Stages that could not run at all (e.g. ONNX Runtime missing), with the reason.
@@ -187,13 +212,13 @@ pub trait AnyStage: Sync {
     /// The parameters of a build with `opts`, as recorded in the database (`None`: the stage's
     /// output is rebuilt from the others whenever they change, so shards need not agree on it).
     fn params_json(&self, opts: &BuildOptions) -> Option<serde_json::Value>;
-    fn run(
-        &self,
+    /// Sets up a run ([`Stage::prepare`]). A [`StageError::Store`] stops the build; any other
+    /// error skips the stage (reported once, not per object).
+    fn begin<'a>(
+        &'a self,
         store: &Store,
-        opts: &BuildOptions,
-        progress: &dyn Progress,
-        report: &mut BuildReport,
-    ) -> Result<(), StoreError>;
+        opts: &'a BuildOptions,
+    ) -> Result<Box<dyn Pass + 'a>, StageError>;
     /// Checks this stage's records against the objects and the recorded parameters `declared`.
     fn cross_check(
         &self,
@@ -211,14 +236,15 @@ impl<S: Stage> AnyStage for S {
         serde_json::to_value(self.params(opts)).ok()
     }
 
-    fn run(
-        &self,
+    fn begin<'a>(
+        &'a self,
         store: &Store,
-        opts: &BuildOptions,
-        progress: &dyn Progress,
-        report: &mut BuildReport,
-    ) -> Result<(), StoreError> {
-        run(self, store, opts, progress, report)
+        opts: &'a BuildOptions,
+    ) -> Result<Box<dyn Pass + 'a>, StageError> {
+        let ctx = self.prepare(store, opts)?;
+        let want = self.params(opts);
+        let counts = StageCounts { stage: Stage::name(self), ..StageCounts::default() };
+        Ok(Box::new(ObjectPass { stage: self, ctx, want, counts }))
     }
 
     fn cross_check(
@@ -396,76 +422,108 @@ fn compute_one<S: Stage>(
     Some(read.and_then(|()| stage.compute(ctx, want, &input)))
 }
 
-/// Runs one per-object stage over every object that lacks a current record.
-pub fn run<S: Stage>(
-    stage: &S,
-    store: &Store,
-    opts: &BuildOptions,
-    progress: &dyn Progress,
-    report: &mut BuildReport,
-) -> Result<(), StoreError> {
-    let name = stage.name();
-    let ctx = match stage.prepare(store, opts) {
-        Ok(c) => c,
-        Err(StageError::Store(e)) => return Err(e),
-        Err(e) => {
-            report.errors.push((name, e));
-            return Ok(());
-        }
-    };
-    let want = stage.params(opts);
-    let mut counts = StageCounts { stage: name, ..StageCounts::default() };
-    // Decide what to do from one snapshot.
-    let todo: Vec<(String, [u8; 32])> = {
-        let r = store.read()?;
-        let mut todo = Vec::new();
-        for o in r.objects()? {
-            match status(stage, &want, &r, &o)? {
-                Status::Current => counts.up_to_date += 1,
-                Status::Waiting => counts.waiting += 1,
-                Status::Todo => todo.push((o.key, o.content_hash)),
-            }
-        }
-        todo
-    };
-    progress.start(name, todo.len() as u64);
-    let batch = match stage.shape() {
-        Shape::Batched => 2 * rayon::current_num_threads().max(1),
-        Shape::OneAtATime => 1,
-    };
-    for chunk in todo.chunks(batch) {
-        let results: Vec<Option<Result<S::Output, StageError>>> = {
+/// One stage's run over a build, driven batch by batch (`pipeline::build`): every stage of a
+/// batch of objects runs before the next batch, so an interrupted build leaves whole objects.
+pub trait Pass {
+    /// Processes the objects of `batch` (keys with the content hash the build's scan saw) that
+    /// lack a current record of this stage.
+    fn batch(
+        &mut self,
+        store: &Store,
+        batch: &[(String, [u8; 32])],
+        report: &mut BuildReport,
+    ) -> Result<(), StoreError>;
+    /// Ends the run and adds its counts to `report`. A stage over the whole dataset does its
+    /// work here, once every batch is in, and nothing when the build stopped early
+    /// (`complete` false).
+    fn finish(
+        self: Box<Self>,
+        store: &Store,
+        complete: bool,
+        report: &mut BuildReport,
+    ) -> Result<(), StoreError>;
+}
+
+/// The pass of a per-object [`Stage`].
+struct ObjectPass<'a, S: Stage> {
+    stage: &'a S,
+    ctx: S::Ctx,
+    want: S::Params,
+    counts: StageCounts,
+}
+
+impl<S: Stage> Pass for ObjectPass<'_, S> {
+    fn batch(
+        &mut self,
+        store: &Store,
+        batch: &[(String, [u8; 32])],
+        report: &mut BuildReport,
+    ) -> Result<(), StoreError> {
+        let stage = self.stage;
+        let name = stage.name();
+        // What to do, from a snapshot taken after the earlier stages of this batch committed.
+        let todo: Vec<&(String, [u8; 32])> = {
             let r = store.read()?;
-            let sdfs = r.sdfs()?;
-            let loaded = chunk
-                .iter()
-                .map(|(k, h)| load(&r, &sdfs, k, *h, stage.needs()))
-                .collect::<Result<Vec<_>, _>>()?;
-            match stage.shape() {
-                Shape::Batched => {
-                    loaded.par_iter().map(|l| compute_one(stage, &ctx, &want, l)).collect()
+            let mut todo = Vec::new();
+            for item in batch {
+                let Some(o) = r.object(&item.0)? else { continue };
+                if o.content_hash != item.1 {
+                    continue; // re-imported since the scan: the next build sees it
                 }
-                Shape::OneAtATime => {
-                    loaded.iter().map(|l| compute_one(stage, &ctx, &want, l)).collect()
+                match status(stage, &self.want, &r, &o)? {
+                    Status::Current => self.counts.up_to_date += 1,
+                    Status::Waiting => self.counts.waiting += 1,
+                    Status::Todo => todo.push(item),
                 }
             }
+            todo
         };
-        for ((key, hash), result) in chunk.iter().zip(results) {
-            match result {
-                None => {}
-                Some(Ok(out)) => {
-                    let committed =
-                        commit_if_current(store, key, hash, |tx| stage.put(tx, key, &out))?;
-                    counts.computed += committed as usize;
+        let chunk = match stage.shape() {
+            Shape::Batched => todo.len().max(1),
+            Shape::OneAtATime => 1,
+        };
+        for chunk in todo.chunks(chunk) {
+            let results: Vec<Option<Result<S::Output, StageError>>> = {
+                let r = store.read()?;
+                let sdfs = r.sdfs()?;
+                let loaded = chunk
+                    .iter()
+                    .map(|(k, h)| load(&r, &sdfs, k, *h, stage.needs()))
+                    .collect::<Result<Vec<_>, _>>()?;
+                let (ctx, want) = (&self.ctx, &self.want);
+                match stage.shape() {
+                    Shape::Batched => {
+                        loaded.par_iter().map(|l| compute_one(stage, ctx, want, l)).collect()
+                    }
+                    Shape::OneAtATime => {
+                        loaded.iter().map(|l| compute_one(stage, ctx, want, l)).collect()
+                    }
                 }
-                Some(Err(error)) => {
-                    report.failed.push(StageFailure { key: key.clone(), stage: name, error })
+            };
+            for ((key, hash), result) in chunk.iter().map(|x| (&x.0, &x.1)).zip(results) {
+                match result {
+                    None => {}
+                    Some(Ok(out)) => {
+                        let committed =
+                            commit_if_current(store, key, hash, |tx| stage.put(tx, key, &out))?;
+                        self.counts.computed += committed as usize;
+                    }
+                    Some(Err(error)) => {
+                        report.failed.push(StageFailure { key: key.clone(), stage: name, error })
+                    }
                 }
             }
-            progress.advance(1);
         }
+        Ok(())
     }
-    progress.finish();
-    report.stages.push(counts);
-    Ok(())
+
+    fn finish(
+        self: Box<Self>,
+        _: &Store,
+        _: bool,
+        report: &mut BuildReport,
+    ) -> Result<(), StoreError> {
+        report.stages.push(self.counts);
+        Ok(())
+    }
 }

@@ -66,6 +66,8 @@ pub enum StoreError {
     ReleaseExists { path: PathBuf, name: String },
     #[error("release name {name:?} must be non-empty, without '/' or control characters")]
     BadReleaseName { name: String },
+    #[error("no object {key:?} in {path}{hint}; `dexnet ls` lists the keys")]
+    NoObject { key: String, path: PathBuf, hint: String },
     #[error("record {key:?} in table {table} is corrupt: {reason}")]
     Corrupt { table: &'static str, key: String, reason: String },
     #[error("database error: {0}")]
@@ -106,14 +108,17 @@ enum Handle {
 pub struct Store {
     handle: Handle,
     path: PathBuf,
-    /// When the last durable (fsynced) commit happened; see [`WriteTx::commit`].
-    last_durable: std::sync::Mutex<std::time::Instant>,
 }
 
-/// Commits are made durable (fsynced) at least this often; the ones between are atomic and
-/// isolated but live in memory until the next durable commit. A crash therefore loses at most
-/// this much finished work, and never leaves a half-written object.
-pub const DURABLE_INTERVAL: std::time::Duration = std::time::Duration::from_millis(250);
+/// What `ls` shows of an object besides its record: see [`ReadTx::summary`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct ObjectSummary {
+    pub stages: Vec<&'static str>,
+    /// Grasps sampled, once the grasps stage ran.
+    pub grasps: Option<usize>,
+    /// The highest P_F among them, once labelled (`None` with no grasp).
+    pub best_pf: Option<f64>,
+}
 
 /// Metadata read from the `meta` table.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -125,11 +130,13 @@ pub struct MetaInfo {
 }
 
 fn builder() -> redb::Builder {
-    // The default, exclusive-writer mode: while a process writes, other processes are refused
-    // at once (reported as "busy") instead of waiting. It is also the mode in which redb allows
-    // non-durable commits, which lets an import commit each file in its own transaction without
-    // an fsync per file.
+    // Single-writer mode: one process writes while any number of others open the file read-only
+    // and follow its commits, so `ls`, `show`, `similar`, `export` and `check` answer during an
+    // hours-long build. A second writer is refused at once (reported as "busy"). The mode allows
+    // no non-durable commits, so every commit is fsynced: 0.3 ms here, against milliseconds to
+    // seconds of work per committed object (README, "Watching a build").
     let mut b = redb::Database::builder();
+    b.set_concurrency_mode(redb::ConcurrencyMode::SingleWriter);
     // Redb's default page cache is 1 GiB; jobs stream objects one at a time, so a smaller cache
     // keeps peak memory bounded without slowing them.
     b.set_cache_size(CACHE_BYTES);
@@ -159,11 +166,7 @@ impl Store {
             return Err(StoreError::AlreadyExists { path: path.to_path_buf() });
         }
         let db = builder().create(path).map_err(|e| map_open_error(path, e))?;
-        let store = Store {
-            handle: Handle::Rw(db),
-            path: path.to_path_buf(),
-            last_durable: std::sync::Mutex::new(std::time::Instant::now()),
-        };
+        let store = Store { handle: Handle::Rw(db), path: path.to_path_buf() };
         let txn = store.rw()?.begin_write()?;
         {
             let mut m = txn.open_table(tables::META)?;
@@ -245,11 +248,7 @@ impl Store {
     }
 
     fn from_handle(path: &Path, handle: Handle) -> Result<Store, StoreError> {
-        let store = Store {
-            handle,
-            path: path.to_path_buf(),
-            last_durable: std::sync::Mutex::new(std::time::Instant::now()),
-        };
+        let store = Store { handle, path: path.to_path_buf() };
         // A redb file without our meta table is some other program's database.
         let txn = store.begin_read()?;
         match txn.open_table(tables::META) {
@@ -317,35 +316,17 @@ impl Store {
 
     /// A consistent snapshot of the whole database.
     pub fn read(&self) -> Result<ReadTx, StoreError> {
-        Ok(ReadTx { txn: self.begin_read()? })
+        Ok(ReadTx { txn: self.begin_read()?, path: self.path.clone() })
     }
 
-    /// A write transaction; its commit advances the generation.
+    /// A write transaction; its commit advances the generation and is durable.
     pub fn write(&self) -> Result<WriteTx<'_>, StoreError> {
-        let mut txn = self.rw()?.begin_write()?;
-        let durable =
-            self.last_durable.lock().map(|t| t.elapsed() >= DURABLE_INTERVAL).unwrap_or(true);
-        if !durable {
-            // Exclusive-writer mode always accepts a non-durable commit.
-            let _ = txn.set_durability(redb::Durability::None);
-        }
+        let txn = self.rw()?.begin_write()?;
         let generation = {
             let m = txn.open_table(tables::META)?;
             meta::read_u64(&m, meta::GENERATION_KEY)?.unwrap_or(0) + 1
         };
-        Ok(WriteTx { txn, generation, store: self, durable })
-    }
-
-    /// Makes every commit so far durable (an empty fsynced commit). Jobs call it when they
-    /// finish; dropping the store does it too.
-    pub fn sync(&self) -> Result<(), StoreError> {
-        let Handle::Rw(db) = &self.handle else { return Ok(()) };
-        let txn = db.begin_write()?;
-        txn.commit()?;
-        if let Ok(mut t) = self.last_durable.lock() {
-            *t = std::time::Instant::now();
-        }
-        Ok(())
+        Ok(WriteTx { txn, generation, store: self })
     }
 
     /// The raw redb transaction, for migrations that read tables of older versions.
@@ -391,6 +372,7 @@ fn map_open_error(path: &Path, e: redb::DatabaseError) -> StoreError {
 /// A read snapshot.
 pub struct ReadTx {
     txn: redb::ReadTransaction,
+    path: PathBuf,
 }
 
 impl ReadTx {
@@ -470,6 +452,26 @@ impl ReadTx {
         decode_object(key, v.value()).map(Some)
     }
 
+    /// The object `key`, or [`StoreError::NoObject`] with the nearest stored keys as a "did you
+    /// mean".
+    pub fn require_object(&self, key: &str) -> Result<v1::ObjectRecord, StoreError> {
+        if let Some(o) = self.object(key)? {
+            return Ok(o);
+        }
+        Err(self.no_object(key)?)
+    }
+
+    /// The error for a key that is not stored, with its "did you mean".
+    pub fn no_object(&self, key: &str) -> Result<StoreError, StoreError> {
+        let t = self.txn.open_table(tables::OBJECTS)?;
+        let mut keys = Vec::new();
+        for e in t.iter()? {
+            keys.push(e?.0.value().to_string());
+        }
+        let hint = crate::keys::suggestion(key, keys.iter().map(String::as_str));
+        Ok(StoreError::NoObject { key: key.to_string(), path: self.path.clone(), hint })
+    }
+
     pub fn object_count(&self) -> Result<u64, StoreError> {
         Ok(self.txn.open_table(tables::OBJECTS)?.len()?)
     }
@@ -514,6 +516,23 @@ impl ReadTx {
             .and_then(v1::MeshRecord::into_mesh)
             .map(Some)
             .map_err(|e| StoreError::corrupt("meshes", key, e))
+    }
+
+    /// The stages an object has, its grasp count and its best P_F, read in place (`ls` asks
+    /// this for every object, so no grasp is copied).
+    pub fn summary(&self, key: &str) -> Result<ObjectSummary, StoreError> {
+        let mut out = ObjectSummary { stages: self.stages(key)?, grasps: None, best_pf: None };
+        if let Some(t) = open_optional(&self.txn, tables::GRASPS)?
+            && let Some(v) = t.get(key)?
+        {
+            let set: &v1::ArchivedGraspSetRecord =
+                records::access(v.value()).map_err(|e| StoreError::corrupt("grasps", key, e))?;
+            out.grasps = Some(set.grasps.len());
+            if let Some(q) = set.quality.as_ref() {
+                out.best_pf = q.labels.iter().map(|l| l.pf.to_native()).reduce(f64::max);
+            }
+        }
+        Ok(out)
     }
 
     /// The stages this object has completed, in pipeline order.
@@ -857,18 +876,11 @@ fn decode_object(key: &str, bytes: &[u8]) -> Result<v1::ObjectRecord, StoreError
     Ok(rec)
 }
 
-impl Drop for Store {
-    fn drop(&mut self) {
-        let _ = self.sync();
-    }
-}
-
 /// A write transaction. Dropping it without `commit` discards everything it did.
 pub struct WriteTx<'s> {
     txn: redb::WriteTransaction,
     generation: u64,
     store: &'s Store,
-    durable: bool,
 }
 
 impl WriteTx<'_> {
@@ -1096,11 +1108,6 @@ impl WriteTx<'_> {
             meta::write_str(&mut m, meta::TOOL_VERSION_KEY, meta::TOOL_VERSION)?;
         }
         self.txn.commit()?;
-        if self.durable
-            && let Ok(mut t) = self.store.last_durable.lock()
-        {
-            *t = std::time::Instant::now();
-        }
         Ok(self.generation)
     }
 }

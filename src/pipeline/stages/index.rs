@@ -25,10 +25,9 @@ use crate::records::v1::{EmbeddingRecord, SimilarityIndexRecord};
 use crate::store::{ReadTx, Store, StoreError, WriteTx};
 
 use super::embedding::ModelSource;
-use crate::pipeline::Progress;
 use crate::pipeline::options::BuildOptions;
 use crate::pipeline::options::SHARD_KEY;
-use crate::pipeline::stage::{AnyStage, BuildReport, CrossCheck, StageCounts, StageError};
+use crate::pipeline::stage::{AnyStage, BuildReport, CrossCheck, Pass, StageCounts, StageError};
 
 /// What [`refresh`] did.
 #[derive(Debug, Default, Clone, PartialEq, Eq)]
@@ -199,6 +198,44 @@ pub fn refresh_store(store: &Store, force_refit: bool) -> Result<RefreshReport, 
     Ok(report)
 }
 
+/// The index stage's run: nothing per batch; the refresh once every object is in.
+struct IndexPass {
+    refit: bool,
+}
+
+impl Pass for IndexPass {
+    fn batch(
+        &mut self,
+        _: &Store,
+        _: &[(String, [u8; 32])],
+        _: &mut BuildReport,
+    ) -> Result<(), StoreError> {
+        Ok(())
+    }
+
+    fn finish(
+        self: Box<Self>,
+        store: &Store,
+        complete: bool,
+        report: &mut BuildReport,
+    ) -> Result<(), StoreError> {
+        if !complete || store.read()?.meta_str(SHARD_KEY)?.is_some() {
+            return Ok(());
+        }
+        match refresh_store(store, self.refit) {
+            Ok(r) => report.stages.push(StageCounts {
+                stage: "index",
+                computed: usize::from(!r.unchanged),
+                up_to_date: usize::from(r.unchanged),
+                waiting: 0,
+            }),
+            Err(IndexStageError::Store(e)) => return Err(e),
+            Err(e) => report.errors.push(("index", StageError::Index(e.to_string()))),
+        }
+        Ok(())
+    }
+}
+
 /// The index stage: over the whole dataset, not per object. Shard files leave it to `merge`.
 pub struct IndexStage;
 
@@ -211,27 +248,12 @@ impl AnyStage for IndexStage {
     fn params_json(&self, _: &BuildOptions) -> Option<serde_json::Value> {
         None
     }
-    fn run(
-        &self,
-        store: &Store,
-        opts: &BuildOptions,
-        _: &dyn Progress,
-        report: &mut BuildReport,
-    ) -> Result<(), StoreError> {
-        if store.read()?.meta_str(SHARD_KEY)?.is_some() {
-            return Ok(());
-        }
-        match refresh_store(store, opts.refit_pca) {
-            Ok(r) => report.stages.push(StageCounts {
-                stage: "index",
-                computed: usize::from(!r.unchanged),
-                up_to_date: usize::from(r.unchanged),
-                waiting: 0,
-            }),
-            Err(IndexStageError::Store(e)) => return Err(e),
-            Err(e) => report.errors.push(("index", StageError::Index(e.to_string()))),
-        }
-        Ok(())
+    fn begin<'a>(
+        &'a self,
+        _: &Store,
+        opts: &'a BuildOptions,
+    ) -> Result<Box<dyn Pass + 'a>, StageError> {
+        Ok(Box::new(IndexPass { refit: opts.refit_pca }))
     }
     /// `check` verifies the index against the embeddings itself (`check::similarity`).
     fn cross_check(
