@@ -3,6 +3,7 @@
 mod build;
 mod common;
 mod export;
+mod first_hour;
 mod hostile;
 mod import;
 mod plan;

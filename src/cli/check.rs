@@ -18,6 +18,9 @@ pub struct Args {
     json: bool,
 }
 
+/// What `check --digest` hashes, as it tells the user.
+const DIGEST_COVERS: &str = "BLAKE3 of every record: objects (without their write generation), meshes, SDF grids, grasps with their labels, features, embeddings, the PCA and the index's key list (not its HNSW links, which depend on thread timing), models; equal digests mean identical data however it was built. A release's digest covers less (see `dexnet release show`)";
+
 pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     // A file that cannot even be opened is reported as the one problem, in the same shape.
     let mut digest = None;
@@ -45,6 +48,7 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         let mut doc = json!({"ok": report.ok(), "objects": report.objects, "problems": report.problems, "stale": stale});
         if let Some(d) = &digest {
             doc["digest"] = json!(d);
+            doc["digest_covers"] = json!(DIGEST_COVERS);
         }
         super::output::json(&doc)?;
     } else {
@@ -62,7 +66,7 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
             report.problems.len()
         ));
         if let Some(d) = &digest {
-            t.push_str(&format!("digest {d}\n"));
+            t.push_str(&format!("digest {d}\n  ({DIGEST_COVERS})\n"));
         }
         super::output::lines(&t)?;
     }

@@ -148,6 +148,22 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
             reach.map_or("not reached".to_string(), |r| r.to_string())
         );
     }
+    if let Some(fit) = &res.fitted {
+        use crate::planner::fit::Bound;
+        let names = ["C_g (grasp distance)", "C_d (depthmap gradients)", "C_s (shape distance)"];
+        for (name, bound) in names.iter().zip(fit.at_bounds()) {
+            let why = match bound {
+                Some(Bound::Upper) => {
+                    "went to the top of the range searched: the validation objects' P_F barely changes with this distance, so the fit pools evidence as widely as allowed (the term hardly matters)"
+                }
+                Some(Bound::Lower) => {
+                    "went to the bottom of the range searched: even close grasps or objects predicted each other poorly on the validation objects, so the fit shares almost nothing through this term (more or more similar prior objects may help)"
+                }
+                None => continue,
+            };
+            let _ = writeln!(t, "bandwidth {name} {why}");
+        }
+    }
     for (k, why) in &res.skipped {
         let _ = writeln!(t, "skipped {k}: {why}");
     }

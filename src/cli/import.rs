@@ -19,15 +19,21 @@ pub struct Args {
     /// A PSB-format class file giving categories (PSB and SHREC layouts).
     #[arg(long, value_name = "FILE.cla")]
     classes: Option<PathBuf>,
-    /// Category for every imported object.
+    /// Category for every imported object; re-importing an unchanged file with another
+    /// category changes the stored one (nothing is recomputed).
     #[arg(long)]
     category: Option<String>,
-    /// The meshes are metric scans: keep their scale.
+    /// The meshes are metric scans: keep their scale (otherwise they are rescaled to fit the
+    /// gripper).
     #[arg(long)]
     scanned: bool,
-    /// Replace objects whose key exists with different content.
+    /// Replace objects whose key exists with different content, or re-import an unchanged file
+    /// with another --scanned (its stages are recomputed).
     #[arg(long)]
     replace: bool,
+    /// Import a file even when the same bytes are already stored under another key.
+    #[arg(long)]
+    keep_duplicates: bool,
     /// Print one JSON document.
     #[arg(long)]
     json: bool,
@@ -66,30 +72,87 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
             scanned: args.scanned,
         },
         replace: args.replace,
+        keep_duplicates: args.keep_duplicates,
     };
     let bar = super::progress::Bar::new(args.json);
     let report = import::run(&store, &args.paths, &opts, &bar)?;
+    let skipped: usize = report.skipped.values().sum();
     if args.json {
         let failed: Vec<_> = report
             .failed
             .iter()
             .map(|r| json!({"path": r.path.display().to_string(), "error": r.error}))
             .collect();
+        let duplicates: Vec<_> = report
+            .duplicates
+            .iter()
+            .map(
+                |(p, k, of)| json!({"path": p.display().to_string(), "key": k, "duplicate_of": of}),
+            )
+            .collect();
+        let relabelled: Vec<_> = report
+            .relabelled
+            .iter()
+            .map(|(k, old, new)| json!({"key": k, "from": old, "to": new}))
+            .collect();
         super::output::json(&json!({
             "imported": report.imported.len(),
             "unchanged": report.unchanged.len(),
+            "keys": report.imported,
+            "unchanged_keys": report.unchanged,
+            "relabelled": relabelled,
+            "duplicates": duplicates,
+            "skipped_non_mesh": report.skipped,
             "failed": failed,
         }))?;
     } else {
         for r in &report.failed {
             eprintln!("dexnet: skipped {}: {}", r.path.display(), r.error);
         }
-        super::output::lines(&format!(
-            "imported {}, unchanged {}, failed {}\n",
+        let mut t = String::new();
+        let shown = 20;
+        for k in report.imported.iter().take(shown) {
+            t.push_str(&format!("imported {k}\n"));
+        }
+        if report.imported.len() > shown {
+            t.push_str(&format!(
+                "... and {} more (`dexnet ls` lists them all)\n",
+                report.imported.len() - shown
+            ));
+        }
+        for (k, old, new) in &report.relabelled {
+            t.push_str(&format!("{k}: category {} -> {new}\n", old.as_deref().unwrap_or("-")));
+        }
+        for (p, k, of) in &report.duplicates {
+            t.push_str(&format!(
+                "{} ({k}) has the same bytes as {of}: not imported again (--keep-duplicates imports it)\n",
+                p.display()
+            ));
+        }
+        t.push_str(&format!(
+            "imported {}, unchanged {}, relabelled {}, duplicates {}, failed {}",
             report.imported.len(),
             report.unchanged.len(),
+            report.relabelled.len(),
+            report.duplicates.len(),
             report.failed.len()
-        ))?;
+        ));
+        if skipped > 0 {
+            let kinds: Vec<String> = report
+                .skipped
+                .iter()
+                .map(|(e, n)| {
+                    if e.is_empty() {
+                        format!("{n} without extension")
+                    } else {
+                        format!("{n} .{e}")
+                    }
+                })
+                .collect();
+            t.push_str(&format!("; skipped {skipped} non-mesh files ({})", kinds.join(", ")));
+        }
+        t.push('\n');
+        super::output::lines(&t)?;
     }
     Ok(if report.failed.is_empty() { 0 } else { 1 })
 }

@@ -160,9 +160,15 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         }
     }
     if let Some((field, desc)) = &sort {
+        // Objects without the field (no grasps yet) come last either way.
         rows.sort_by(|a, b| {
-            let c = compare(get(a, field), get(b, field));
-            if *desc { c.reverse() } else { c }
+            let (x, y) = (get(a, field), get(b, field));
+            match (x.is_null(), y.is_null()) {
+                (false, true) => Ordering::Less,
+                (true, false) => Ordering::Greater,
+                _ if *desc => compare(x, y).reverse(),
+                _ => compare(x, y),
+            }
         });
     }
     if args.json {

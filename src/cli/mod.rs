@@ -3,6 +3,7 @@
 
 mod build;
 mod check;
+mod compact;
 mod experiment;
 mod export;
 mod import;
@@ -22,7 +23,7 @@ mod similar;
 
 use std::path::PathBuf;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 
 /// dexnet: a Dex-Net 1.0 dataset in one embedded database.
 #[derive(Parser, Debug)]
@@ -69,6 +70,37 @@ enum Command {
     Render(render::Args),
     /// Upgrade the database to this version's schema.
     Migrate(migrate::Args),
+    /// Give the space freed by `rm` and rebuilds back to the disk (rewrites the file in place).
+    Compact(compact::Args),
+    /// Print a shell completion script (bash, zsh, fish, elvish, powershell).
+    Completions(CompletionsArgs),
+    /// Print the manual page (roff): `dexnet man > dexnet.1; man ./dexnet.1`.
+    Man(ManArgs),
+}
+
+#[derive(clap::Args, Debug)]
+struct CompletionsArgs {
+    /// The shell: `dexnet completions bash > ~/.local/share/bash-completion/completions/dexnet`.
+    shell: clap_complete::Shell,
+}
+
+#[derive(clap::Args, Debug)]
+struct ManArgs {}
+
+/// `dexnet --version`: the release, the schema version it reads and writes, and the commit.
+pub fn version() -> String {
+    format!(
+        "{} (schema {}, commit {})",
+        env!("CARGO_PKG_VERSION"),
+        crate::store::SCHEMA_VERSION,
+        env!("DEXNET_COMMIT")
+    )
+}
+
+/// The clap command with the full version line.
+fn command() -> clap::Command {
+    // Built once per process; clap keeps a `&'static str`.
+    Cli::command().version(&*Box::leak(version().into_boxed_str()))
 }
 
 /// Where the last panic happened (source file), to tell damage met inside redb from our bugs.
@@ -77,7 +109,7 @@ static PANIC_FILE: std::sync::Mutex<String> = std::sync::Mutex::new(String::new(
 /// Parses the command line, runs the command, and returns the process exit code: 0 on success,
 /// 1 on an error, 2 on a usage error.
 pub fn run() -> i32 {
-    let cli = match Cli::try_parse() {
+    let cli = match command().try_get_matches().and_then(|m| Cli::from_arg_matches(&m)) {
         Ok(c) => c,
         Err(e) => {
             let _ = e.print();
@@ -143,5 +175,57 @@ fn dispatch(cli: &Cli) -> anyhow::Result<i32> {
         Command::Release(a) => release::run(&cli.db, a),
         Command::Render(a) => render::run(&cli.db, a),
         Command::Migrate(a) => migrate::run(&cli.db, a),
+        Command::Compact(a) => compact::run(&cli.db, a),
+        Command::Completions(a) => {
+            let mut out = Vec::new();
+            clap_complete::generate(a.shell, &mut command(), "dexnet", &mut out);
+            output::bytes(&out)?;
+            Ok(0)
+        }
+        Command::Man(_) => {
+            let mut out = Vec::new();
+            clap_mangen::Man::new(command()).render(&mut out)?;
+            output::bytes(&out)?;
+            Ok(0)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every option and argument of every command says what it is for in `--help`.
+    #[test]
+    fn every_option_has_help_text() {
+        fn walk(cmd: &clap::Command, path: &str, missing: &mut Vec<String>) {
+            for a in cmd.get_arguments() {
+                let id = a.get_id().as_str();
+                if matches!(id, "help" | "version") {
+                    continue;
+                }
+                if a.get_help().is_none() && a.get_long_help().is_none() {
+                    missing.push(format!("{path} {id}"));
+                }
+            }
+            for sub in cmd.get_subcommands() {
+                if sub.get_about().is_none() {
+                    missing.push(format!("{path} {} (the command)", sub.get_name()));
+                }
+                walk(sub, &format!("{path} {}", sub.get_name()), missing);
+            }
+        }
+        let mut missing = Vec::new();
+        walk(&command(), "dexnet", &mut missing);
+        assert!(missing.is_empty(), "no help text: {missing:#?}");
+        command().debug_assert();
+    }
+
+    #[test]
+    fn the_version_names_the_schema_and_the_commit() {
+        let v = version();
+        assert!(v.starts_with(env!("CARGO_PKG_VERSION")), "{v}");
+        assert!(v.contains(&format!("schema {}", crate::store::SCHEMA_VERSION)), "{v}");
+        assert!(v.contains("commit "), "{v}");
     }
 }

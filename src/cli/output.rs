@@ -33,3 +33,11 @@ pub fn is_broken_pipe(e: &anyhow::Error) -> bool {
 pub fn vec3(v: &[f64; 3]) -> serde_json::Value {
     serde_json::json!([v[0], v[1], v[2]])
 }
+
+/// Prints bytes as they are (a completion script, a man page).
+pub fn bytes(b: &[u8]) -> anyhow::Result<()> {
+    let mut out = std::io::stdout().lock();
+    out.write_all(b)?;
+    out.flush()?;
+    Ok(())
+}

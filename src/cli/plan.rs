@@ -88,11 +88,15 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         .take(args.top)
         .map(|a| {
             let g = &res.candidates[a.arm];
+            let file = res.obj_from_file.as_ref().and_then(|m| plan::in_file_frame(m, g));
             json!({
                 "id": g.id,
-                "center": vec3(&g.center),
-                "axis": vec3(&g.axis),
-                "width": g.width,
+                // In the mesh file's frame and units (what the user's file and robot use).
+                "center": file.map(|f| vec3(&f.center)),
+                "axis": file.map(|f| vec3(&f.axis)),
+                "width": file.map(|f| f.width),
+                // In dexnet's canonical frame (centred, PCA-aligned, rescaled: `show`, `export`).
+                "canonical": {"center": vec3(&g.center), "axis": vec3(&g.axis), "width": g.width},
                 "lcb": a.lcb,
                 "mean": a.mean,
                 "stored_pf": res.stored_pf.as_ref().map(|p| p[a.arm]),
@@ -105,6 +109,7 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
             res.neighbors.iter().map(|(k, d)| json!({"key": k, "distance": d})).collect();
         super::output::json(&json!({
             "object": res.object,
+            "frame": "file: center, axis and width are in the mesh file's frame and units; canonical: dexnet's",
             "policy": res.policy.name(),
             "iterations": res.iterations,
             "candidates": res.candidates.len(),
@@ -115,7 +120,7 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         }))?;
     } else {
         let mut t = format!(
-            "{}: {} candidates, policy {}, {} iterations in {:.3} s, priors from {} objects\n  rank    id      lcb     mean  stored P_F\n",
+            "{}: {} candidates, policy {}, {} iterations in {:.3} s, priors from {} objects\n  rank    id      lcb     mean  stored P_F  centre, closing axis and jaw width in the file's frame and units\n",
             res.object,
             res.candidates.len(),
             res.policy.name(),
@@ -125,8 +130,27 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         );
         for (i, row) in rows.iter().enumerate() {
             let spf = row["stored_pf"].as_f64().map_or("-".to_string(), |v| format!("{v:.3}"));
+            let v = |x: &serde_json::Value| {
+                let c: Vec<String> = x
+                    .as_array()
+                    .into_iter()
+                    .flatten()
+                    .map(|c| format!("{:.4}", c.as_f64().unwrap_or(f64::NAN)))
+                    .collect();
+                format!("({})", c.join(", "))
+            };
+            let pose = if row["center"].is_null() {
+                "-".to_string()
+            } else {
+                format!(
+                    "{} {} {:.4}",
+                    v(&row["center"]),
+                    v(&row["axis"]),
+                    row["width"].as_f64().unwrap_or(f64::NAN)
+                )
+            };
             t.push_str(&format!(
-                "  {:>4} {:>5} {:>8.3} {:>8.3}  {spf}\n",
+                "  {:>4} {:>5} {:>8.3} {:>8.3}  {spf:>10}  {pose}\n",
                 i + 1,
                 row["id"].as_u64().unwrap_or(0),
                 row["lcb"].as_f64().unwrap_or(0.0),

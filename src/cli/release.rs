@@ -46,8 +46,9 @@ fn print(doc: &serde_json::Value, json_out: bool) -> anyhow::Result<()> {
     if json_out {
         return super::output::json(doc);
     }
+    let covers = doc["digest_covers"].as_str().unwrap_or("");
     super::output::lines(&format!(
-        "{}  generation {}  {} objects  {} grasps ({} labelled){}  digest {}{}\n",
+        "{}  generation {}  {} objects  {} grasps ({} labelled){}  digest {}{}\n  (digest: {covers})\n",
         doc["name"].as_str().unwrap_or(""),
         doc["generation"],
         doc["objects"],

@@ -1,5 +1,6 @@
 //! `dexnet sdf MESH --out FILE`: the signed distance grid of any mesh file, no database needed,
-//! as `.npy` (float32, `[i][j][k]` for x, y, z) or SDFGen's text `.sdf`.
+//! as `.npz` (`sdf` float32 `[i][j][k]` for x, y, z, `origin`, `voxel_size`), `.npy` (the grid,
+//! with origin and voxel size in a `.json` beside it) or SDFGen's text `.sdf`.
 
 use std::path::{Path, PathBuf};
 
@@ -20,7 +21,8 @@ pub struct Args {
     /// Cells of padding on each side of the longest axis.
     #[arg(long, default_value_t = SdfParams::default().padding)]
     padding: u32,
-    /// Output file: `.npy` or `.sdf` (SDFGen's format).
+    /// Output file: `.npz` (grid, origin and voxel size), `.npy` (grid; the frame goes in a
+    /// `.json` beside it) or `.sdf` (SDFGen's text format).
     #[arg(long)]
     out: PathBuf,
     /// Bring the mesh into dexnet's canonical frame first (as `import` does).
@@ -45,8 +47,9 @@ pub fn run(_db: &Path, args: &Args) -> anyhow::Result<i32> {
         match args.out.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref()
         {
             Some("npy") => "npy",
+            Some("npz") => "npz",
             Some("sdf") => "sdf",
-            _ => bail!("--out {} must end in .npy or .sdf", args.out.display()),
+            _ => bail!("--out {} must end in .npz, .npy or .sdf", args.out.display()),
         };
     if args.out.exists() && !args.force {
         bail!("{} already exists; pass --force to overwrite it", args.out.display());
@@ -68,9 +71,23 @@ pub fn run(_db: &Path, args: &Args) -> anyhow::Result<i32> {
     let tmp = args.out.with_extension(format!("{kind}.partial"));
     let written = match kind {
         "npy" => sdf::io::write_npy_path(&grid, &tmp),
+        "npz" => write_npz(&grid, &tmp),
         _ => sdf::io::write_sdf_path(&grid, &tmp),
     };
     written.with_context(|| format!("cannot write {}", tmp.display()))?;
+    // A bare .npy has no room for where the grid sits: the frame goes beside it.
+    let sidecar = (kind == "npy").then(|| args.out.with_extension("json"));
+    if let Some(side) = &sidecar {
+        let doc = json!({
+            "grid": args.out.file_name().map(|n| n.to_string_lossy().into_owned()),
+            "dim": grid.dim,
+            "origin": grid.origin,
+            "voxel_size": grid.voxel_size,
+            "convention": "value [i][j][k] is the signed distance at origin + voxel_size * (i, j, k); negative inside",
+        });
+        std::fs::write(side, serde_json::to_string_pretty(&doc)? + "\n")
+            .with_context(|| format!("cannot write {}", side.display()))?;
+    }
     std::fs::rename(&tmp, &args.out)
         .with_context(|| format!("cannot write {}", args.out.display()))?;
     if args.json {
@@ -84,12 +101,32 @@ pub fn run(_db: &Path, args: &Args) -> anyhow::Result<i32> {
         }))?;
     } else {
         super::output::lines(&format!(
-            "wrote {} ({}^3, voxel {:.4} mm, {:.2} s)\n",
+            "wrote {} ({}^3, origin ({:.6}, {:.6}, {:.6}), voxel {:.4} mm, {:.2} s){}\n",
             args.out.display(),
             grid.dim,
+            grid.origin[0],
+            grid.origin[1],
+            grid.origin[2],
             grid.voxel_size * 1e3,
-            seconds
+            seconds,
+            sidecar
+                .map(|s| format!("; origin and voxel size in {}", s.display()))
+                .unwrap_or_default()
         ))?;
     }
     Ok(0)
+}
+
+/// The grid as an `.npz`: `sdf` (float32, (d, d, d)), `origin` (float64, (3,)), `voxel_size`
+/// (float64 scalar).
+fn write_npz(grid: &sdf::SdfGrid, path: &Path) -> std::io::Result<()> {
+    use std::io::Write;
+    let f = std::fs::File::create(path)?;
+    let mut zip = crate::export::npy::ZipWriter::new(std::io::BufWriter::new(f));
+    let d = grid.dim as usize;
+    zip.add_array("sdf.npy", &[d, d, d], &grid.values)?;
+    zip.add_array("origin.npy", &[3], &grid.origin)?;
+    zip.add_array("voxel_size.npy", &[], &[grid.voxel_size])?;
+    let mut w = zip.finish()?;
+    w.flush()
 }

@@ -167,6 +167,12 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         if let Some(pf) = best_pf {
             t.push_str(&format!("  best P_F    {pf:.3}\n"));
         }
+        if !ranked.is_empty() {
+            t.push_str(
+                "  (grasps in dexnet's canonical frame, metres; `show --json` gives obj_from_file, \
+                 p_canonical = obj_from_file p_file, and `plan KEY` prints them in the file's frame)\n",
+            );
+        }
         for g in ranked.iter().take(args.top) {
             let f = |v: &serde_json::Value| {
                 v.as_array()

@@ -49,10 +49,13 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
             .collect();
         super::output::json(&json!({"query": res.query, "neighbors": rows}))?;
     } else {
-        let mut t = format!("nearest to {}:\n", res.query);
+        let mut t = format!(
+            "nearest to {} (distance: Euclidean, between 100-d shape embeddings of rendered depth views; 0 is the same shape, smaller is more alike)\n{:>4}  {:<40} {:<16} {}\n",
+            res.query, "rank", "key", "category", "distance"
+        );
         for (i, n) in res.neighbors.iter().enumerate() {
             t.push_str(&format!(
-                "{:>3}  {:<40} {:<16} {:.4}\n",
+                "{:>4}  {:<40} {:<16} {:.4}\n",
                 i + 1,
                 n.key,
                 n.category.as_deref().unwrap_or("-"),

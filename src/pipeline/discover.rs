@@ -70,6 +70,9 @@ pub struct DiscoverOptions {
 pub struct Discovery {
     pub candidates: Vec<Candidate>,
     pub rejected: Vec<Rejected>,
+    /// Files in the folders walked that are not meshes (textures, materials, notes), by
+    /// lowercase extension (`""` for none). Class files are not counted: they were read.
+    pub skipped: BTreeMap<String, usize>,
 }
 
 /// Walks `paths` (files or folders) under `layout`. Two files that would get the same key are
@@ -100,7 +103,7 @@ pub fn discover(paths: &[PathBuf], layout: Layout, opts: &DiscoverOptions) -> Di
         if meta.is_dir() {
             walk_root(path, layout, classes.as_ref(), &mut d);
         } else {
-            single_file(path, layout, &mut d);
+            single_file(path, layout, classes.as_ref(), &mut d);
         }
     }
     for c in d.candidates.iter_mut() {
@@ -166,7 +169,7 @@ fn dir_name(path: &Path) -> String {
     abs.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "mesh".into())
 }
 
-fn single_file(path: &Path, layout: Layout, d: &mut Discovery) {
+fn single_file(path: &Path, layout: Layout, classes: Option<&Classes>, d: &mut Discovery) {
     if Format::from_path(path).is_none() {
         d.rejected.push(Rejected {
             path: path.into(),
@@ -183,9 +186,41 @@ fn single_file(path: &Path, layout: Layout, d: &mut Discovery) {
             return;
         }
     };
+    // A file alone gets the key and category its folder would give it: a PSB-named file with a
+    // class file in its folder or the one above (PSB's `models/`), or with --classes, is
+    // `psb/<id>` in its class, as a folder import makes it.
+    let cla_dir = [Some(parent), parent.parent()].into_iter().flatten().find(|dir| {
+        std::fs::read_dir(dir).is_ok_and(|rd| {
+            rd.flatten().any(|e| {
+                e.path().extension().is_some_and(|x| x.eq_ignore_ascii_case("cla"))
+                    && e.path().is_file()
+            })
+        })
+    });
+    let layout = match layout {
+        Layout::Auto if psb_id(&stem).is_some() => match cla_dir {
+            Some(dir) if dir_name(dir).eq_ignore_ascii_case("shrec") => Layout::Shrec,
+            Some(_) => Layout::Psb,
+            None if classes.is_some() => Layout::Psb,
+            None => Layout::Auto,
+        },
+        l => l,
+    };
+    let mut category = None;
     let (dataset, key) = match layout {
         Layout::Psb | Layout::Shrec => match psb_id(&stem) {
-            Some(id) => (layout.name().to_string(), format!("{}/{id}", layout.name())),
+            Some(id) => {
+                let found;
+                let classes = match classes {
+                    Some(c) => Some(c),
+                    None => {
+                        found = cla_dir.and_then(|dir| folder_classes(dir, d));
+                        found.as_ref()
+                    }
+                };
+                category = classes.and_then(|c| c.get(id).cloned());
+                (layout.name().to_string(), format!("{}/{id}", layout.name()))
+            }
             None => (dir_name(parent), format!("{}/{stem}", dir_name(parent))),
         },
         _ => (dir_name(parent), format!("{}/{stem}", dir_name(parent))),
@@ -194,7 +229,7 @@ fn single_file(path: &Path, layout: Layout, d: &mut Discovery) {
         path: path.into(),
         key,
         dataset,
-        category: None,
+        category,
         split: None,
         scanned: layout == Layout::Ycb,
     });
@@ -291,6 +326,10 @@ fn walk_auto_child(dir: &Path, classes: Option<&Classes>, d: &mut Discovery) {
 
 fn mesh_file_or_reject(p: &Path, d: &mut Discovery) -> bool {
     if !is_mesh_name(p) {
+        let ext = p.extension().map(|e| e.to_string_lossy().to_ascii_lowercase());
+        if p.is_file() && ext.as_deref() != Some("cla") {
+            *d.skipped.entry(ext.unwrap_or_default()).or_default() += 1;
+        }
         return false;
     }
     if p.is_dir() {
@@ -338,22 +377,27 @@ fn psb_id(stem: &str) -> Option<&str> {
     (!digits.is_empty() && digits.bytes().all(|b| b.is_ascii_digit())).then_some(digits)
 }
 
+/// The class file in `dir`, read (a bad one is reported).
+fn folder_classes(dir: &Path, d: &mut Discovery) -> Option<Classes> {
+    let cla = entries(dir, d)
+        .into_iter()
+        .find(|p| p.is_file() && p.extension().is_some_and(|e| e.eq_ignore_ascii_case("cla")));
+    match cla.map(|p| (read_classes(&p), p)) {
+        Some((Ok(c), _)) => Some(c),
+        Some((Err(e), p)) => {
+            d.rejected.push(Rejected { path: p, error: e });
+            None
+        }
+        None => None,
+    }
+}
+
 fn walk_psb(dir: &Path, layout: Layout, classes: Option<&Classes>, d: &mut Discovery) {
     let found;
     let classes = match classes {
         Some(c) => Some(c),
         None => {
-            let cla = entries(dir, d).into_iter().find(|p| {
-                p.is_file() && p.extension().is_some_and(|e| e.eq_ignore_ascii_case("cla"))
-            });
-            found = match cla.map(|p| (read_classes(&p), p)) {
-                Some((Ok(c), _)) => Some(c),
-                Some((Err(e), p)) => {
-                    d.rejected.push(Rejected { path: p, error: e });
-                    None
-                }
-                None => None,
-            };
+            found = folder_classes(dir, d);
             found.as_ref()
         }
     };

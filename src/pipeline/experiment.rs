@@ -171,6 +171,7 @@ pub fn fit_and_store(
     store: &Store,
     split: &Split,
     neighbors: usize,
+    progress: &dyn Progress,
 ) -> Result<crate::planner::fit::Fit, PlanSetupError> {
     let fit = {
         let r = store.read()?;
@@ -178,7 +179,9 @@ pub fn fit_and_store(
         let prior: std::collections::HashSet<&str> =
             split.prior.iter().map(String::as_str).collect();
         let mut objects = Vec::new();
+        progress.start("fitting", split.validation.len() as u64);
         for key in &split.validation {
+            progress.advance(1);
             let obj = load(&r, &sim, key)?;
             let Some(counts) = obj.counts.clone() else { continue };
             let priors =
@@ -191,7 +194,9 @@ pub fn fit_and_store(
                 priors: priors.into_iter().map(|p| p.2).collect(),
             });
         }
-        fit_bandwidths(&objects, &FitOptions::default())?
+        let fit = fit_bandwidths(&objects, &FitOptions::default());
+        progress.finish();
+        fit?
     };
     let b = fit.bandwidths;
     let doc = serde_json::json!({
@@ -285,7 +290,7 @@ pub fn run(
     let (bandwidths, fitted) = match opts.bandwidths {
         Some(b) => (b, None),
         None => {
-            let fit = fit_and_store(store, &split, opts.neighbors)?;
+            let fit = fit_and_store(store, &split, opts.neighbors, progress)?;
             (fit.bandwidths, Some(fit))
         }
     };

@@ -20,20 +20,40 @@ pub const MAX_FILE_BYTES: u64 = 8 << 30;
 pub struct ImportOptions {
     pub layout: Layout,
     pub discover: DiscoverOptions,
-    /// Replace an object whose key exists with different content.
+    /// Replace an object whose key exists with different content (or the same file imported
+    /// with another `--scanned`, which changes its scale).
     pub replace: bool,
+    /// Import a file even when an object of the same bytes exists under another key.
+    pub keep_duplicates: bool,
 }
 
 /// What an import did.
 #[derive(Debug, Default)]
 pub struct ImportReport {
+    /// Keys created or replaced, in import order.
     pub imported: Vec<String>,
     pub unchanged: Vec<String>,
+    /// Keys whose category changed (same content): `(key, old, new)`.
+    pub relabelled: Vec<(String, Option<String>, String)>,
+    /// Files with the same bytes as an object already stored under another key, not imported:
+    /// `(path, key it would have had, the existing key)`.
+    pub duplicates: Vec<(PathBuf, String, String)>,
     pub failed: Vec<Rejected>,
+    /// Non-mesh files skipped in the folders walked, by extension.
+    pub skipped: std::collections::BTreeMap<String, usize>,
+}
+
+/// What the database already holds under a key.
+struct Existing {
+    hash: [u8; 32],
+    category: Option<String>,
+    scanned: bool,
 }
 
 enum Outcome {
     Unchanged(String),
+    /// Same content, another category.
+    Relabel(String, String),
     /// The record and the encoded mesh.
     Ready(Box<(ObjectRecord, Vec<u8>)>),
     Failed(Rejected),
@@ -48,10 +68,19 @@ pub fn run(
     progress: &dyn Progress,
 ) -> Result<ImportReport, StoreError> {
     let found = discover::discover(paths, opts.layout, &opts.discover);
-    let mut report = ImportReport { failed: found.rejected, ..Default::default() };
-    let existing: HashMap<String, [u8; 32]> = {
+    let mut report =
+        ImportReport { failed: found.rejected, skipped: found.skipped, ..Default::default() };
+    let mut by_hash: HashMap<[u8; 32], String> = HashMap::new();
+    let existing: HashMap<String, Existing> = {
         let r = store.read()?;
-        r.objects()?.into_iter().map(|o| (o.key, o.content_hash)).collect()
+        r.objects()?
+            .into_iter()
+            .map(|o| {
+                by_hash.entry(o.content_hash).or_insert_with(|| o.key.clone());
+                let e = Existing { hash: o.content_hash, category: o.category, scanned: o.scanned };
+                (o.key, e)
+            })
+            .collect()
     };
     progress.start("importing", found.candidates.len() as u64);
     // Work in batches so memory stays bounded by a few meshes per thread, while every commit
@@ -64,8 +93,30 @@ pub fn run(
             match o {
                 Outcome::Unchanged(k) => report.unchanged.push(k),
                 Outcome::Failed(r) => report.failed.push(r),
+                Outcome::Relabel(key, category) => {
+                    let mut tx = store.write()?;
+                    let Some(mut rec) = tx.object(&key)? else { continue };
+                    let old = rec.category.replace(category.clone());
+                    tx.put_object_record(&rec)?;
+                    tx.commit()?;
+                    report.relabelled.push((key, old, category));
+                }
                 Outcome::Ready(b) => {
                     let (mut rec, mesh) = *b;
+                    // The same bytes under another key (stored, or earlier in this import).
+                    if let Some(first) = by_hash.get(&rec.content_hash)
+                        && *first != rec.key
+                        && !opts.keep_duplicates
+                    {
+                        report.duplicates.push((
+                            rec.source_path.clone().into(),
+                            rec.key,
+                            first.clone(),
+                        ));
+                        progress.advance(1);
+                        continue;
+                    }
+                    by_hash.entry(rec.content_hash).or_insert_with(|| rec.key.clone());
                     let mut tx = store.write()?;
                     rec.generation = tx.generation();
                     tx.put_object_encoded(&rec, &mesh)?;
@@ -95,7 +146,7 @@ pub fn run(
     Ok(report)
 }
 
-fn prepare(c: &Candidate, existing: Option<&[u8; 32]>, replace: bool) -> Outcome {
+fn prepare(c: &Candidate, existing: Option<&Existing>, replace: bool) -> Outcome {
     let fail = |error: String| Outcome::Failed(Rejected { path: c.path.clone(), error });
     let Some(format) = Format::from_path(&c.path) else {
         return fail("not a mesh file (expected .obj, .off, .ply or .stl)".into());
@@ -117,8 +168,24 @@ fn prepare(c: &Candidate, existing: Option<&[u8; 32]>, replace: bool) -> Outcome
     };
     let hash: [u8; 32] = blake3::hash(&bytes).into();
     match existing {
-        Some(h) if *h == hash => return Outcome::Unchanged(c.key.clone()),
-        Some(_) if !replace => {
+        // The same file with another --scanned is another mesh (its scale changes).
+        Some(e) if e.hash == hash && e.scanned != c.scanned && !replace => {
+            return fail(format!(
+                "object {} was imported {} --scanned, and {} it is rescaled differently; pass --replace to re-import it (its stages are recomputed)",
+                c.key,
+                if e.scanned { "with" } else { "without" },
+                if c.scanned { "with" } else { "without" },
+            ));
+        }
+        Some(e) if e.hash == hash && e.scanned == c.scanned => {
+            return match &c.category {
+                Some(cat) if e.category.as_ref() != Some(cat) => {
+                    Outcome::Relabel(c.key.clone(), cat.clone())
+                }
+                _ => Outcome::Unchanged(c.key.clone()),
+            };
+        }
+        Some(e) if e.hash != hash && !replace => {
             return fail(format!(
                 "object {} already exists with different content; pass --replace to overwrite it",
                 c.key

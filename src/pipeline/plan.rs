@@ -341,9 +341,33 @@ pub struct PlanResult {
     pub bandwidths: Bandwidths,
     /// Wall time of the bandit itself.
     pub seconds: f64,
-    /// For a file: `p_obj = obj_from_file * p_file`, mapping the canonical frame the grasps are
-    /// in back to the file's.
+    /// `p_obj = obj_from_file * p_file`: the canonical frame the grasps are in, from the frame
+    /// of the mesh file the object came from (the stored object's, or `--mesh`'s).
     pub obj_from_file: Option<crate::math::Matrix4>,
+}
+
+/// A grasp in the frame of the mesh file: centre, unit closing axis and jaw width in the
+/// file's units.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FileGrasp {
+    pub center: [f64; 3],
+    pub axis: [f64; 3],
+    pub width: f64,
+}
+
+/// Maps a canonical-frame grasp into the file's frame (`obj_from_file` is a similarity: a
+/// rotation, a uniform scale and a translation). `None` if the matrix cannot be inverted.
+pub fn in_file_frame(obj_from_file: &crate::math::Matrix4, g: &GraspRecord) -> Option<FileGrasp> {
+    let file_from_obj = obj_from_file.try_inverse()?;
+    let c = file_from_obj * nalgebra::Vector4::new(g.center[0], g.center[1], g.center[2], 1.0);
+    let linear = file_from_obj.fixed_view::<3, 3>(0, 0);
+    let a = linear * crate::math::Vector3::from(g.axis);
+    let stretch = a.norm();
+    if !(stretch.is_finite() && stretch > 0.0) {
+        return None;
+    }
+    let a = a / stretch;
+    Some(FileGrasp { center: [c.x, c.y, c.z], axis: [a.x, a.y, a.z], width: g.width * stretch })
 }
 
 /// Candidates computed in memory: the grid they were found on, and their planning inputs.
@@ -418,10 +442,11 @@ pub fn plan(
     let needs_priors = req.policy == Policy::Dexnet && req.neighbors > 0;
 
     // The object: stored, or computed in memory.
-    let mut obj_from_file = None;
+    let obj_from_file;
     let (name, mesh_for_fresh, hash, embedding, exclude) = match target {
         Target::Key(key) => {
             let o = r.require_object(key)?;
+            obj_from_file = Some(crate::math::Matrix4::from_row_slice(&o.obj_from_file));
             let emb = sim
                 .as_ref()
                 .and_then(|s| s.embedding_of(key))

@@ -21,7 +21,13 @@ pub struct ReleaseSummary {
     pub labelled_grasps: usize,
     /// BLAKE3 over the release's entries, hex.
     pub digest: String,
+    /// What the digest covers, in words.
+    pub digest_covers: &'static str,
 }
+
+/// What a release's digest hashes, as `release` tells the user.
+const DIGEST_COVERS: &str = "BLAKE3 over the frozen objects, meshes and grasps with labels, what `export --release` writes; not grids, features or embeddings, so it differs from `check --digest` on the same data";
+const DIGEST_COVERS_SDF: &str = "BLAKE3 over the frozen objects, meshes, grasps with labels and SDF grids, what `export --release` writes; not features or embeddings, so it differs from `check --digest` on the same data";
 
 /// Counts the grasps and labelled grasps of `rel` from its frozen blobs.
 pub fn summary(r: &ReadTx, rel: &v1::ReleaseRecord) -> Result<ReleaseSummary, StoreError> {
@@ -45,6 +51,7 @@ pub fn summary(r: &ReadTx, rel: &v1::ReleaseRecord) -> Result<ReleaseSummary, St
         grasps,
         labelled_grasps: labelled,
         digest: blake3::Hash::from(rel.digest).to_hex().to_string(),
+        digest_covers: if rel.with_sdf { DIGEST_COVERS_SDF } else { DIGEST_COVERS },
     })
 }
 

@@ -86,6 +86,37 @@ pub struct Fit {
     pub fixed: [bool; 3],
 }
 
+/// Where a fitted bandwidth ended against the range searched.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Bound {
+    Lower,
+    Upper,
+}
+
+impl Fit {
+    /// For each of `[C_g, C_d, C_s]` that the data informed, whether the fit ended within 1% of
+    /// the lowest or highest value searched: the likelihood still rose past the edge, so the
+    /// value is a limit of the search rather than a fitted optimum.
+    pub fn at_bounds(&self) -> [Option<Bound>; 3] {
+        let get = |b: &Bandwidths, i: usize| [b.grasp, b.gradient, b.shape][i];
+        let mut out = [None; 3];
+        for (i, o) in out.iter_mut().enumerate() {
+            if self.fixed[i] || self.grid.is_empty() {
+                continue;
+            }
+            let lo = self.grid.iter().map(|(b, _)| get(b, i)).fold(f64::INFINITY, f64::min);
+            let hi = self.grid.iter().map(|(b, _)| get(b, i)).fold(f64::NEG_INFINITY, f64::max);
+            let v = get(&self.bandwidths, i);
+            if hi > lo && v <= lo * 1.01 {
+                *o = Some(Bound::Lower);
+            } else if hi > lo && v >= hi / 1.01 {
+                *o = Some(Bound::Upper);
+            }
+        }
+        out
+    }
+}
+
 struct Block {
     /// Columns `start..start + len` of the object's distance rows.
     start: usize,

@@ -329,6 +329,18 @@ impl Store {
         Ok(WriteTx { txn, generation, store: self })
     }
 
+    /// Rewrites the file so the pages freed by removals and rebuilds go back to the file system.
+    /// Readers in other processes may stay open; it waits for none.
+    pub fn compact(&mut self) -> Result<(), StoreError> {
+        let Handle::Rw(db) = &mut self.handle else {
+            return Err(StoreError::Db(redb::Error::Io(std::io::Error::other(
+                "database was opened read-only",
+            ))));
+        };
+        db.compact(redb::CompactionMode::Balanced).map_err(|e| StoreError::Db(e.into()))?;
+        Ok(())
+    }
+
     /// The raw redb transaction, for migrations that read tables of older versions.
     pub(crate) fn raw_write(&self) -> Result<redb::WriteTransaction, StoreError> {
         Ok(self.rw()?.begin_write()?)
@@ -917,6 +929,24 @@ impl WriteTx<'_> {
     }
 
     /// Removes an object and everything derived from it; true if it existed.
+    /// Rewrites an object's record with new metadata (its category) and the same content: the
+    /// mesh and every derived record stay, as they depend on the content alone.
+    pub fn put_object_record(&mut self, rec: &v1::ObjectRecord) -> Result<(), StoreError> {
+        match self.object(&rec.key)? {
+            Some(old) if old.content_hash == rec.content_hash => {}
+            _ => {
+                return Err(StoreError::corrupt(
+                    "objects",
+                    &rec.key,
+                    "a metadata update must keep the object's content",
+                ));
+            }
+        }
+        let bytes = records::to_bytes(rec);
+        self.txn.open_table(tables::OBJECTS)?.insert(rec.key.as_str(), bytes.as_slice())?;
+        Ok(())
+    }
+
     pub fn remove_object(&mut self, key: &str) -> Result<bool, StoreError> {
         let existed = self.txn.open_table(tables::OBJECTS)?.remove(key)?.is_some();
         self.txn.open_table(tables::MESHES)?.remove(key)?;
