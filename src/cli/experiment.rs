@@ -33,6 +33,7 @@ pub struct Args {
     /// M: nearest prior objects for the dexnet policy.
     #[arg(long, default_value_t = 10)]
     neighbors: usize,
+    /// Seed of the split, the trials and every policy's random stream.
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Bandwidths C_g,C_d,C_s instead of fitting (and storing) them.

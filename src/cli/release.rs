@@ -19,6 +19,7 @@ pub struct Args {
 enum Action {
     /// Freeze the current dataset as release NAME.
     Create {
+        /// The release's name (no '/'); taken once, never changed.
         name: String,
         /// A note stored with the release.
         #[arg(long)]
@@ -26,17 +27,21 @@ enum Action {
         /// Also freeze the SDF grids (4 MB per object at 100^3), so `export --sdf` works on it.
         #[arg(long)]
         with_sdf: bool,
+        /// Print one JSON document.
         #[arg(long)]
         json: bool,
     },
     /// List the releases.
     List {
+        /// Print one JSON document.
         #[arg(long)]
         json: bool,
     },
     /// One release's generation, counts and digest.
     Show {
+        /// The release's name (`dexnet release list` lists them).
         name: String,
+        /// Print one JSON document.
         #[arg(long)]
         json: bool,
     },

@@ -1,6 +1,7 @@
 //! `dexnet render KEY --out FILE.png [--grasps N]`: a picture of the object with its best grasps
-//! (by stored P_F; in sampling order before labelling), jaw axes and contacts drawn best (green)
-//! to worst (red), hidden parts dashed.
+//! (by stored P_F), each drawn as two finger pads to scale at its contacts and coloured by P_F on
+//! a fixed 0 (red) to 1 (green) scale with a legend, hidden parts dashed, from the view that
+//! shows the most of the object and its grasps unless --azimuth/--elevation say otherwise.
 
 use std::path::{Path, PathBuf};
 
@@ -20,16 +21,18 @@ pub struct Args {
     /// How many of the best grasps to draw (0: the object alone, also before a build).
     #[arg(long, default_value_t = 10)]
     grasps: usize,
-    /// Image width and height in pixels.
+    /// Image width in pixels.
     #[arg(long, default_value_t = 800)]
     width: u32,
+    /// Image height in pixels.
     #[arg(long, default_value_t = 600)]
     height: u32,
-    /// Camera azimuth about +z and elevation, degrees.
-    #[arg(long, default_value_t = 35.0, allow_negative_numbers = true)]
-    azimuth: f64,
-    #[arg(long, default_value_t = 25.0, allow_negative_numbers = true)]
-    elevation: f64,
+    /// Camera azimuth about +z, degrees (default: the view that shows the most).
+    #[arg(long, allow_negative_numbers = true)]
+    azimuth: Option<f64>,
+    /// Camera elevation above the xy plane, degrees (default: the view that shows the most).
+    #[arg(long, allow_negative_numbers = true)]
+    elevation: Option<f64>,
     /// Overwrite an existing file.
     #[arg(long)]
     force: bool,
@@ -93,11 +96,16 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
             o.key
         );
     }
+    let labelled = marks.iter().any(|m| m.1.score.is_finite());
     let opts = PictureOptions {
         width: args.width,
         height: args.height,
-        azimuth_deg: args.azimuth,
-        elevation_deg: args.elevation,
+        azimuth_deg: args.azimuth.unwrap_or(35.0),
+        elevation_deg: args.elevation.unwrap_or(25.0),
+        auto_view: args.azimuth.is_none() && args.elevation.is_none(),
+        score_range: labelled.then_some((0.0, 1.0)),
+        // Finger pads of a parallel-jaw gripper, to scale: 2 cm across, 8 mm thick.
+        finger: Some((0.02, 0.008)),
         ..PictureOptions::default()
     };
     let verts: Vec<[f64; 3]> = mesh.vertices.iter().map(|p| [p.x, p.y, p.z]).collect();

@@ -29,7 +29,10 @@
 //! end and a dot at each contact. Parts hidden behind the surface (the depth image is nearer
 //! than them by more than a small tolerance) are drawn dashed and faint, a hidden contact as a
 //! ring. Grasps are coloured by rank of score (higher is better): rank 1 green, through
-//! orange, to the last red; better grasps are drawn over worse ones. A grasp whose contacts
+//! orange, to the last red, or by score on a fixed scale ([`PictureOptions::score_range`], with
+//! a colour bar in the legend); better grasps are drawn over worse ones. With
+//! [`PictureOptions::finger`] each jaw is a finger pad drawn to scale at its contact, and
+//! [`PictureOptions::auto_view`] picks the camera by [`best_view`]. A grasp whose contacts
 //! are not finite or coincide is skipped. An optional legend, in the image corner that covers
 //! the fewest object pixels, lists the best few ranks with their scores, and the worst.
 
@@ -99,6 +102,15 @@ pub struct PictureOptions {
     pub jaw_extension: f64,
     /// Draw a legend of the best grasps' ranks and scores in the top left corner.
     pub legend: bool,
+    /// Colour scores on this fixed scale, `lo` red to `hi` green, with a colour bar in the
+    /// legend (P_F: `(0, 1)`); `None`: colour by rank, best green to worst red.
+    pub score_range: Option<(f64, f64)>,
+    /// Draw each jaw as a finger pad of this width and thickness, in the mesh's units, at its
+    /// contact (to scale with the object); `None`: a bar of 14 pixels across each jaw line end.
+    pub finger: Option<(f64, f64)>,
+    /// Ignore the azimuth and elevation and choose the view that shows the most of the object
+    /// and its grasps ([`best_view`]).
+    pub auto_view: bool,
 }
 
 impl Default for PictureOptions {
@@ -113,6 +125,9 @@ impl Default for PictureOptions {
             object_color: Rgb(200, 200, 205),
             jaw_extension: 0.15,
             legend: true,
+            score_range: None,
+            finger: None,
+            auto_view: false,
         }
     }
 }
@@ -266,6 +281,14 @@ pub fn render_picture_with(
     if !lo.iter().chain(&hi).all(|x| x.is_finite()) || (0..3).any(|k| lo[k] > hi[k]) {
         return Err(VizError::Input("the bounding box is empty or not finite".into()));
     }
+    let chosen;
+    let opts = if opts.auto_view {
+        let (azimuth_deg, elevation_deg) = best_view(caster, bounds, grasps, opts);
+        chosen = PictureOptions { azimuth_deg, elevation_deg, auto_view: false, ..opts.clone() };
+        &chosen
+    } else {
+        opts
+    };
     let cam = picture_camera(bounds, grasps, opts);
     let size = norm(sub(hi, lo)).max(1e-12);
     let depth = depth_image(caster, &cam);
@@ -297,6 +320,87 @@ pub fn picture_camera(
         .filter(|p| norm(sub(*p, c)) <= 1.5 * diag)
         .collect();
     PictureCamera::framing_points(lo, hi, &ends, opts)
+}
+
+/// The azimuth and elevation (degrees) among 8 x 4 candidates (every 45 degrees around, 10 to
+/// 70 degrees up) that show the most: the visible surface area (each pixel's footprint over
+/// the cosine between the view ray and the surface, from a small depth image) as a fraction of
+/// the best candidate's, plus half the fraction of grasp contacts in sight. Ties go to the
+/// first candidate, so the choice is deterministic.
+pub fn best_view(
+    caster: &dyn RayCast,
+    bounds: ([f64; 3], [f64; 3]),
+    grasps: &[GraspMark],
+    opts: &PictureOptions,
+) -> (f64, f64) {
+    let small = PictureOptions { width: 96, height: 72, auto_view: false, ..opts.clone() };
+    let size = norm(sub(bounds.1, bounds.0)).max(1e-12);
+    let contacts: Vec<[f64; 3]> = grasps
+        .iter()
+        .flat_map(|g| g.contacts)
+        .filter(|p| p.iter().all(|x| x.is_finite()))
+        .collect();
+    let mut scored = Vec::new();
+    for el in [10.0, 30.0, 50.0, 70.0] {
+        for k in 0..8 {
+            let az = 45.0 * k as f64;
+            let o = PictureOptions { azimuth_deg: az, elevation_deg: el, ..small.clone() };
+            let cam = picture_camera(bounds, grasps, &o);
+            let depth = depth_image(caster, &cam);
+            let (w, h) = (cam.width as usize, cam.height as usize);
+            let point = |u: usize, v: usize| -> Option<[f64; 3]> {
+                let z = *depth.get(v * w + u)?;
+                z.is_finite()
+                    .then(|| add(cam.eye, scale(cam.ray(u as f64 + 0.5, v as f64 + 0.5), z)))
+            };
+            let mut area = 0.0;
+            for v in 0..h {
+                for u in 0..w {
+                    let Some(p) = point(u, v) else { continue };
+                    let z = depth[v * w + u];
+                    let px = cam.footprint(z);
+                    let mut cos = 1.0;
+                    if let (Some(pu), Some(pv)) = (point(u + 1, v), point(u, v + 1)) {
+                        let (du, dv) = (sub(pu, p), sub(pv, p));
+                        if norm(du) < 4.0 * px && norm(dv) < 4.0 * px {
+                            let n = normalize(cross(du, dv));
+                            let ray = normalize(cam.ray(u as f64 + 0.5, v as f64 + 0.5));
+                            let c = dot(n, ray).abs();
+                            if c.is_finite() {
+                                cos = c.max(0.2);
+                            }
+                        }
+                    }
+                    area += px * px / cos;
+                }
+            }
+            let seen = contacts
+                .iter()
+                .filter(|&&c| {
+                    cam.project(c).is_some_and(|(u, v, z)| {
+                        u >= 0.0
+                            && v >= 0.0
+                            && (u as usize) < w
+                            && (v as usize) < h
+                            && z <= depth[v as usize * w + u as usize] + 0.02 * size
+                    })
+                })
+                .count();
+            let seen = if contacts.is_empty() { 0.0 } else { seen as f64 / contacts.len() as f64 };
+            scored.push((az, el, area, seen));
+        }
+    }
+    let best_area = scored.iter().map(|s| s.2).fold(0.0, f64::max).max(1e-300);
+    let mut best = (finite_or(opts.azimuth_deg, 35.0), finite_or(opts.elevation_deg, 25.0));
+    let mut best_score = f64::NEG_INFINITY;
+    for (az, el, area, seen) in scored {
+        let s = area / best_area + 0.5 * seen;
+        if s > best_score + 1e-12 {
+            best_score = s;
+            best = (az, el);
+        }
+    }
+    best
 }
 
 /// The ends of a grasp's jaw line, `None` for a grasp that is not drawn.
@@ -486,19 +590,39 @@ fn grasp_prims(
     // Worst first, so the best are on top.
     for (rank, &gi) in order.iter().enumerate().rev() {
         let g = &grasps[gi];
-        let color = ramp(if n > 1 { rank as f64 / (n - 1) as f64 } else { 0.0 });
+        let color = grasp_color(opts, rank, n, g.score);
         let [c1, c2] = g.contacts;
         let a = normalize(sub(c2, c1));
         let Some((e1, e2)) = jaw_ends(g, opts) else { continue };
         let mut segs = vec![(e1, e2)];
-        for e in [e1, e2] {
-            // A bar across the jaw line, perpendicular to it and to the view ray, 14 px long.
-            let b = normalize(cross(a, sub(e, cam.eye)));
-            if let Some((_, _, z)) = cam.project(e)
-                && b.iter().all(|x| x.is_finite())
+        match opts.finger {
+            // A finger pad at each contact, to scale: `pad` across the jaw line (perpendicular
+            // to it and to the view ray), `thick` outward along it.
+            Some((pad, thick))
+                if pad > 0.0 && thick >= 0.0 && pad.is_finite() && thick.is_finite() =>
             {
-                let half = 7.0 * cam.footprint(z);
-                segs.push((sub(e, scale(b, half)), add(e, scale(b, half))));
+                for (c, out) in [(c1, scale(a, -1.0)), (c2, a)] {
+                    let b = normalize(cross(a, sub(c, cam.eye)));
+                    if !b.iter().all(|x| x.is_finite()) {
+                        continue;
+                    }
+                    let p0 = add(c, scale(b, pad / 2.0));
+                    let p1 = sub(c, scale(b, pad / 2.0));
+                    let (p2, p3) = (add(p1, scale(out, thick)), add(p0, scale(out, thick)));
+                    segs.extend([(p0, p1), (p1, p2), (p2, p3), (p3, p0)]);
+                }
+            }
+            _ => {
+                for e in [e1, e2] {
+                    // A bar across the jaw line, perpendicular to it and to the view ray, 14 px.
+                    let b = normalize(cross(a, sub(e, cam.eye)));
+                    if let Some((_, _, z)) = cam.project(e)
+                        && b.iter().all(|x| x.is_finite())
+                    {
+                        let half = 7.0 * cam.footprint(z);
+                        segs.push((sub(e, scale(b, half)), add(e, scale(b, half))));
+                    }
+                }
             }
         }
         let (mut shown, mut hidden) = (Vec::new(), Vec::new());
@@ -552,9 +676,20 @@ fn grasp_prims(
         }
     }
     if opts.legend && n > 0 {
-        prims.extend(legend(grasps, &order, depth, (w, h)));
+        prims.extend(legend(grasps, &order, depth, (w, h), opts));
     }
     prims
+}
+
+/// The colour of the grasp of `rank` (0 best) among `n`, with `score`.
+fn grasp_color(opts: &PictureOptions, rank: usize, n: usize, score: f64) -> Rgb {
+    match opts.score_range {
+        Some((lo, hi)) if hi > lo && score.is_finite() => {
+            ramp(1.0 - ((score - lo) / (hi - lo)).clamp(0.0, 1.0))
+        }
+        Some(_) => Rgb(120, 120, 120),
+        None => ramp(if n > 1 { rank as f64 / (n - 1) as f64 } else { 0.0 }),
+    }
 }
 
 /// A box listing the best grasps' ranks and scores (and the worst), in the image corner that
@@ -564,11 +699,12 @@ fn legend(
     order: &[usize],
     depth: &[f64],
     (w, h): (usize, usize),
+    opts: &PictureOptions,
 ) -> Vec<Prim> {
     const MAX_ROWS: usize = 7;
     let n = order.len();
     let row = GLYPH_H + 2.0;
-    let color = |rank: usize| ramp(if n > 1 { rank as f64 / (n - 1) as f64 } else { 0.0 });
+    let color = |rank: usize| grasp_color(opts, rank, n, grasps[order[rank]].score);
     let entry = |rank: usize| {
         (Some(color(rank)), format!("#{} {:.3}", rank + 1, grasps[order[rank]].score))
     };
@@ -580,7 +716,16 @@ fn legend(
         rows.push((None, "...".into()));
         rows.push(entry(n - 1));
     }
-    let head = format!("{n} grasp{} by score", if n == 1 { "" } else { "s" });
+    let head = match opts.score_range {
+        Some(_) => format!("{n} grasp{}, P_F", if n == 1 { "" } else { "s" }),
+        None => format!("{n} grasp{} by score", if n == 1 { "" } else { "s" }),
+    };
+    // With a fixed scale, a colour bar from lo to hi under the rows.
+    let bar = opts.score_range.filter(|(lo, hi)| hi > lo);
+    if let Some((lo, hi)) = bar {
+        rows.push((None, String::new()));
+        rows.push((None, format!("{lo:.1}{:>9}{hi:.1}", "")));
+    }
     let tw = rows
         .iter()
         .map(|(_, t)| text_width(t) + 20.0)
@@ -624,12 +769,25 @@ fn legend(
         },
         Prim::text(x0 + 6.0, y0 + 4.0 + row / 2.0, head, Anchor::Start, text),
     ];
+    let rows_len = rows.len();
     for (i, (c, t)) in rows.into_iter().enumerate() {
         let y = y0 + 4.0 + (i as f64 + 1.5) * row;
         if let Some(c) = c {
             prims.push(Prim::segment((x0 + 6.0, y), (x0 + 20.0, y), c, 3.0));
         }
         prims.push(Prim::text(x0 + 26.0, y, t, Anchor::Start, text));
+    }
+    if let Some((lo, hi)) = bar {
+        // The colour bar fills the row above the lo/hi labels, lo at the left.
+        let y = y0 + 4.0 + (rows_len as f64 - 0.5) * row;
+        let (xa, xb) = (x0 + 26.0, x0 + 26.0 + text_width(&format!("{lo:.1}{:>9}{hi:.1}", "")));
+        let steps = 24;
+        for k in 0..steps {
+            let t = (k as f64 + 0.5) / steps as f64;
+            let xs = xa + (xb - xa) * k as f64 / steps as f64;
+            let xe = xa + (xb - xa) * (k + 1) as f64 / steps as f64;
+            prims.push(Prim::segment((xs, y), (xe, y), ramp(1.0 - t), GLYPH_H * 0.8));
+        }
     }
     prims
 }
@@ -809,6 +967,46 @@ pub(crate) mod tests {
         assert!(centre[0].abs_diff(next[0]) <= 4, "{centre:?} {next:?}");
         assert_eq!(pixel(&rgb, w, (199.0, 199.0)), [255, 255, 255]);
         assert!(render_picture_with(&Sphere, ([1.0; 3], [-1.0; 3]), &[], &opts).is_err());
+    }
+
+    #[test]
+    fn a_fixed_scale_colours_alike_scores_alike() {
+        let opts = PictureOptions { score_range: Some((0.0, 1.0)), ..PictureOptions::default() };
+        // Ranks 1 and 10 of P_F 0.928 and 0.902 look alike; 0 is red and 1 green.
+        let (a, b) = (grasp_color(&opts, 0, 10, 0.928), grasp_color(&opts, 9, 10, 0.902));
+        let diff = (a.0 as i32 - b.0 as i32).abs() + (a.1 as i32 - b.1 as i32).abs();
+        assert!(diff < 30, "{a:?} {b:?}");
+        assert_eq!(grasp_color(&opts, 0, 2, 1.0), ramp(0.0));
+        assert_eq!(grasp_color(&opts, 1, 2, 0.0), ramp(1.0));
+        let by_rank = PictureOptions::default();
+        assert_eq!(grasp_color(&by_rank, 9, 10, 0.902), ramp(1.0));
+    }
+
+    #[test]
+    fn the_chosen_view_looks_into_an_open_box() {
+        // A unit box without its top (+z) face: the most surface shows from above.
+        let v: Vec<[f64; 3]> = (0..8)
+            .map(|i| [(i & 1) as f64, ((i >> 1) & 1) as f64, ((i >> 2) & 1) as f64])
+            .collect();
+        let faces = vec![
+            [0, 2, 1],
+            [1, 2, 3], // bottom
+            [0, 1, 4],
+            [1, 5, 4],
+            [2, 6, 3],
+            [3, 6, 7], // y sides
+            [0, 4, 2],
+            [2, 4, 6],
+            [1, 3, 5],
+            [3, 7, 5], // x sides
+        ];
+        let mesh = crate::mesh::TriMesh::new(
+            v.iter().map(|&p| crate::math::Point3::from(p)).collect(),
+            faces,
+        );
+        let bvh = RayBvh::new(&mesh);
+        let (_, el) = best_view(&bvh, ([0.0; 3], [1.0; 3]), &[], &PictureOptions::default());
+        assert!(el >= 50.0, "elevation {el}");
     }
 
     #[test]
