@@ -120,6 +120,49 @@ def stl_seeds():
     yield "tetra_ascii.stl", (ascii_ + "endsolid t\n").replace("facet normal", "FACET NORMAL", 1).encode()
 
 
+def wrl_seeds():
+    """VRML 2.0 files like the parser's own test fixtures (src/mesh/import/wrl.rs)."""
+    v, f = tetra()
+    points = ", ".join(f"{x} {y} {z}" for x, y, z in v)
+    index = " ".join(f"{a} {b} {c} -1" for a, b, c in f)
+    shape = f"Shape {{ geometry IndexedFaceSet {{ coord Coordinate {{ point [ {points} ] }} coordIndex [ {index} ] }} }}"
+    yield "tetra_kicad_layout.wrl", (
+        "#VRML V2.0 utf8\r\n#kicad StepUp wrl exported\r\n"
+        "Shape {\r\n\tappearance Appearance {material DEF PIN-01 Material {\r\n"
+        "\t\tdiffuseColor 0.824 0.820 0.781\r\n\t\t}\r\n\t}\r\n}\r\n"
+        "Shape { geometry IndexedFaceSet \r\n{ creaseAngle 0.50 coordIndex ["
+        + ",".join(f"{a},{b},{c},-1" for a, b, c in f)
+        + "]\r\ncoord Coordinate { point ["
+        + ",".join(f"{x} {y} {z}" for x, y, z in v)
+        + "]\r\n}}\r\nappearance Appearance{material USE PIN-01 }\r\n}\r\n"
+    ).encode()
+    yield "def_use_transforms.wrl", (
+        "#VRML V2.0 utf8\n"
+        f"Transform {{ translation -5 0 0 children DEF C {shape} }}\n"
+        "Transform { children [ USE C ] scale 1.5 -0.5 2 center 0.2 -0.4 0.7 "
+        "scaleOrientation 0 1 1 0.6 translation 1 2 3 rotation -1 0.5 0.25 2.1 }\n"
+        "DEF T Transform { translation 0 0 3 children [ USE C ] }\n"
+        "Transform { scale 2 2 2 children USE T }\n"
+        + shape.replace("coordIndex", "ccw FALSE coordIndex") + "\n"
+    ).encode()
+    yield "skipped_nodes.wrl", (
+        "#VRML V2.0 utf8\n"
+        "PROTO Thing [ field SFNode n Shape { geometry Box { } } field SFString s \"}]\\\" [\" ] "
+        "{ Group { children IS kids } }\n"
+        "EXTERNPROTO Ext [ field SFInt32 a ] [ \"urn:x\" ]\n"
+        "WorldInfo { title \"a \\\"quoted\\\" } title\" info [ \"[\", \"{\" ] }\n"
+        "DEF Clock TimeSensor { loop TRUE }\n"
+        "ROUTE Clock.fraction_changed TO Turn.set_fraction\n"
+        "Script { url \"javascript: function f() { return ']'; }\" field SFFloat x 0.5 }\n"
+        "Shape { geometry IndexedLineSet { coord DEF P Coordinate { point [ " + points + " ] } "
+        "coordIndex [ 0 1 -1 ] } }\n"
+        "Shape { appearance Appearance { material Material { } } geometry Sphere { radius 2 } }\n"
+        f"Switch {{ choice [ {shape} Shape {{ geometry IndexedFaceSet {{ coord USE P coordIndex [ {index} ] }} }} ] whichChoice 1 }}\n"
+        f"LOD {{ range [ 10 ] level [ {shape} {shape} ] }}\n"
+        f"Collision {{ proxy {shape} children [ Billboard {{ children Anchor {{ url \"x\" children {shape} }} }} ] }}\n"
+    ).encode()
+
+
 def fixture_meshes(ext):
     d = os.path.join(ROOT, "fixtures", "formats")
     for name in sorted(os.listdir(d)):
@@ -143,8 +186,9 @@ def entry(table, key, value):
 def main():
     dexnet = sys.argv[1] if len(sys.argv) > 1 else None
     shutil.rmtree(CORPUS, ignore_errors=True)
-    gens = {"obj": obj_seeds, "off": off_seeds, "ply": ply_seeds, "stl": stl_seeds}
-    for sel, ext in enumerate(["obj", "off", "ply", "stl"]):
+    gens = {"obj": obj_seeds, "off": off_seeds, "ply": ply_seeds, "stl": stl_seeds, "wrl": wrl_seeds}
+    # The preprocess target's first byte: bits 0-1 pick obj, off, ply or stl, bit 3 wrl.
+    for sel, ext in [(0, "obj"), (1, "off"), (2, "ply"), (3, "stl"), (8, "wrl")]:
         for name, data in list(fixture_meshes(ext)) + list(gens[ext]()):
             write("parse_" + ext, name, data)
             write("preprocess", name, bytes([sel]) + data)

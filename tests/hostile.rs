@@ -116,7 +116,7 @@ fn fuzz_crashes_stay_fixed() {
             let data = std::fs::read(&input).unwrap();
             let what = format!("{name}/{}", input.file_name().unwrap().to_string_lossy());
             match name.as_str() {
-                "parse_obj" | "parse_off" | "parse_ply" | "parse_stl" => {
+                "parse_obj" | "parse_off" | "parse_ply" | "parse_stl" | "parse_wrl" => {
                     let format =
                         Format::from_path(Path::new(&format!("x.{}", &name[6..]))).unwrap();
                     if let Ok(mesh) = parse(&data, format) {
@@ -131,8 +131,11 @@ fn fuzz_crashes_stay_fixed() {
                 "preprocess" => {
                     // As fuzz_targets/preprocess.rs: the first byte picks format and `scanned`.
                     let (&sel, bytes) = data.split_first().unwrap();
-                    let format =
-                        [Format::Obj, Format::Off, Format::Ply, Format::Stl][usize::from(sel & 3)];
+                    let format = if sel & 8 != 0 {
+                        Format::Wrl
+                    } else {
+                        [Format::Obj, Format::Off, Format::Ply, Format::Stl][usize::from(sel & 3)]
+                    };
                     let Ok(mesh) = parse(bytes, format) else { continue };
                     let Ok(can) = canonicalize(&mesh, sel & 4 != 0) else { continue };
                     assert!(

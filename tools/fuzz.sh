@@ -16,7 +16,7 @@ cd "$(dirname "$0")/.."
 
 TOOLCHAIN=${FUZZ_TOOLCHAIN:-nightly}
 LOG_DIR=${FUZZ_LOG_DIR:-fuzz/artifacts/logs}
-ALL=(parse_obj parse_off parse_ply parse_stl preprocess records database)
+ALL=(parse_obj parse_off parse_ply parse_stl parse_wrl preprocess records database)
 
 # Flags per target: the database target's raw mode needs room for a small redb file.
 max_len() {

@@ -13,7 +13,7 @@ What it makes
   fixtures/formats/   one cube (side 0.05 m, centred at the origin) in every supported format:
                       cube.obj (6 quads), cube.off (6 quads), cube_ascii.ply (6 quads),
                       cube_le.ply and cube_be.ply (12 triangles), cube_ascii.stl, cube_bin.stl
-                      (12 triangles). All of them hold the same geometry; manifest.json there lists
+                      (12 triangles), cube.wrl (6 quads, in the layout of KiCad's models). All of them hold the same geometry; manifest.json there lists
                       the canonical vertices and triangles.
   The mug is two closed shells (cup and handle) whose solids overlap inside the cup wall, so its
   surface self-intersects there; its manifest entry says how to treat that.
@@ -36,7 +36,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 MESH_DIR = os.path.join(ROOT, "fixtures", "meshes")
 FORMAT_DIR = os.path.join(ROOT, "fixtures", "formats")
 GENERATOR = "tools/make_fixtures.py"
-MESH_EXTENSIONS = (".obj", ".off", ".ply", ".stl")
+MESH_EXTENSIONS = (".obj", ".off", ".ply", ".stl", ".wrl")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -514,6 +514,21 @@ def write_stl_binary(path, mesh, name):
         fh.write(bytes(out))
 
 
+def write_wrl(path, mesh, name):
+    # Laid out as KiCad's packages3d models are: a first shape that only defines a material,
+    # then a face set with its coordIndex before its coord, using that material.
+    lines = ["#VRML V2.0 utf8", "# %s" % HEADER, "# %s" % name,
+             "Shape {", "  appearance Appearance { material DEF GREY Material {",
+             "    diffuseColor 0.5 0.5 0.5", "  } }", "}",
+             "Shape { geometry IndexedFaceSet", "{ creaseAngle 0.50 coordIndex [%s]" %
+             ",".join(",".join(str(i) for i in f) + ",-1" for f in mesh.faces),
+             "coord Coordinate { point [%s]" %
+             ",".join("%s %s %s" % tuple(fmt(c) for c in v) for v in mesh.vertices),
+             "}}", "appearance Appearance { material USE GREY }", "}"]
+    with open(path, "w", newline="\n") as fh:
+        fh.write("\n".join(lines) + "\n")
+
+
 FORMATS = {
     "obj": ("obj", "ascii", lambda p, m, n: write_obj(p, m, n)),
     "off": ("off", "ascii", lambda p, m, n: write_off(p, m, n)),
@@ -522,6 +537,7 @@ FORMATS = {
     "ply_be": ("ply", "binary_big_endian", lambda p, m, n: write_ply(p, m, n, "binary_big_endian")),
     "stl_ascii": ("stl", "ascii", lambda p, m, n: write_stl_ascii(p, m, n)),
     "stl_bin": ("stl", "binary", lambda p, m, n: write_stl_binary(p, m, n)),
+    "wrl": ("wrl", "ascii", lambda p, m, n: write_wrl(p, m, n)),
 }
 
 
@@ -890,7 +906,7 @@ def make_formats():
     files = [("cube.obj", "obj", cube), ("cube.off", "off", cube),
              ("cube_ascii.ply", "ply_ascii", cube), ("cube_le.ply", "ply_le", tri_cube),
              ("cube_be.ply", "ply_be", tri_cube), ("cube_ascii.stl", "stl_ascii", tri_cube),
-             ("cube_bin.stl", "stl_bin", tri_cube)]
+             ("cube_bin.stl", "stl_bin", tri_cube), ("cube.wrl", "wrl", cube)]
     listing = []
     for filename, kind, mesh in files:
         info = write_mesh(FORMAT_DIR, filename, mesh, kind)

@@ -1,7 +1,8 @@
 //! Import's whole path on arbitrary bytes: parse (the first byte picks the format and whether the
-//! mesh counts as scanned), bring the mesh into its canonical frame, and compute a tiny SDF of
-//! it. Whatever parses must either be refused with an error or give a finite canonical mesh
-//! and a finite grid: these are what the store will later be asked to validate.
+//! mesh counts as scanned: bit 3 picks wrl, else bits 0-1 pick obj, off, ply or stl, and bit 2
+//! means scanned), bring the mesh into its canonical frame, and compute a tiny SDF of it.
+//! Whatever parses must either be refused with an error or give a finite canonical mesh and a
+//! finite grid: these are what the store will later be asked to validate.
 #![no_main]
 
 use dexnet::mesh::import::{Format, parse};
@@ -11,7 +12,12 @@ use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
     let Some((&sel, bytes)) = data.split_first() else { return };
-    let format = [Format::Obj, Format::Off, Format::Ply, Format::Stl][usize::from(sel & 3)];
+    // Bit 3 came with the wrl parser; seeds from before it keep their format.
+    let format = if sel & 8 != 0 {
+        Format::Wrl
+    } else {
+        [Format::Obj, Format::Off, Format::Ply, Format::Stl][usize::from(sel & 3)]
+    };
     let scanned = sel & 4 != 0;
     let Ok(mesh) = parse(bytes, format) else { return };
     let Ok(can) = canonicalize(&mesh, scanned) else { return };

@@ -39,7 +39,10 @@ pub struct Args {
 
 pub fn run(_db: &Path, args: &Args) -> anyhow::Result<i32> {
     let format = Format::from_path(&args.mesh).with_context(|| {
-        format!("{} is not a mesh file (expected .obj, .off, .ply or .stl)", args.mesh.display())
+        format!(
+            "{} is not a mesh file (expected .obj, .off, .ply, .stl or .wrl)",
+            args.mesh.display()
+        )
     })?;
     let kind =
         match args.out.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref()

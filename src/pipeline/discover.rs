@@ -170,7 +170,7 @@ fn single_file(path: &Path, layout: Layout, d: &mut Discovery) {
     if Format::from_path(path).is_none() {
         d.rejected.push(Rejected {
             path: path.into(),
-            error: "not a mesh file (expected .obj, .off, .ply or .stl)".into(),
+            error: "not a mesh file (expected .obj, .off, .ply, .stl or .wrl)".into(),
         });
         return;
     }

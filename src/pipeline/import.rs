@@ -98,7 +98,7 @@ pub fn run(
 fn prepare(c: &Candidate, existing: Option<&[u8; 32]>, replace: bool) -> Outcome {
     let fail = |error: String| Outcome::Failed(Rejected { path: c.path.clone(), error });
     let Some(format) = Format::from_path(&c.path) else {
-        return fail("not a mesh file (expected .obj, .off, .ply or .stl)".into());
+        return fail("not a mesh file (expected .obj, .off, .ply, .stl or .wrl)".into());
     };
     match std::fs::metadata(&c.path) {
         Ok(m) if m.is_dir() => return fail("is a directory, not a mesh file".into()),

@@ -10,7 +10,7 @@ use crate::mesh::preprocess::{self, Canonical, PreprocessError};
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum MeshFileError {
-    #[error("{} is not a mesh file (expected .obj, .off, .ply or .stl)", path.display())]
+    #[error("{} is not a mesh file (expected .obj, .off, .ply, .stl or .wrl)", path.display())]
     NotAMesh { path: PathBuf },
     #[error("cannot read {}: {source}", path.display())]
     Read { path: PathBuf, source: std::io::Error },

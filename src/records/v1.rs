@@ -38,7 +38,7 @@ pub struct ObjectRecord {
     /// The path the file was imported from, as given on the command line joined with its
     /// relative path (informational only; keys do not depend on it).
     pub source_path: String,
-    /// `obj`, `off`, `ply` or `stl`.
+    /// `obj`, `off`, `ply`, `stl` or `wrl` (`Format::name`; new names need no layout change).
     pub source_format: String,
     /// BLAKE3 of the source file's bytes: re-importing the same bytes is a no-op.
     pub content_hash: [u8; 32],

@@ -1,18 +1,21 @@
 //! Mesh file parsers: the [`Format`] a path names, the one [`ParseError`] every parser returns,
 //! and [`parse`], which turns a whole file's bytes into a [`TriMesh`].
 //!
-//! Each format lives in its own module ([`obj`], [`off`], [`ply`], [`stl`]) with a
+//! Each format lives in its own module ([`obj`], [`off`], [`ply`], [`stl`], [`wrl`]) with a
 //! `parse(bytes)` of the same shape. The parsers share the byte-level text cursor and number
 //! scanners defined here. They all keep the same contract: polygons are fan-triangulated, faces
 //! with repeated indices are kept (cleaning drops degenerate faces later), every index is in
 //! range, every coordinate is finite, and a mesh without faces is an error. No declared count is
 //! trusted for an allocation until it has been bounded by what the remaining bytes can hold, so
-//! garbage input costs at most a small multiple of its own size in memory and never hangs.
+//! garbage input costs at most a small multiple of its own size in memory and never hangs. The
+//! one exception is VRML's `USE`, which instantiates a node again by design; [`wrl`] bounds how
+//! much re-reading it may do in all.
 
 pub mod obj;
 pub mod off;
 pub mod ply;
 pub mod stl;
+pub mod wrl;
 
 use std::fmt;
 use std::path::Path;
@@ -31,24 +34,31 @@ pub enum Format {
     Ply,
     /// STL, ascii or binary.
     Stl,
+    /// VRML 2.0 / VRML97 (text): the indexed face sets of its scene graph, transformed.
+    Wrl,
 }
 
 impl Format {
-    /// By extension, case-insensitive (.obj .off .ply .stl); None otherwise.
+    /// Every format [`parse`] reads.
+    pub const ALL: [Format; 5] = [Format::Obj, Format::Off, Format::Ply, Format::Stl, Format::Wrl];
+
+    /// By extension, case-insensitive (.obj .off .ply .stl, and .wrl or .vrml); None otherwise.
     pub fn from_path(path: &Path) -> Option<Format> {
         let ext = path.extension()?.to_str()?;
-        [Format::Obj, Format::Off, Format::Ply, Format::Stl]
-            .into_iter()
-            .find(|f| ext.eq_ignore_ascii_case(f.name()))
+        if ext.eq_ignore_ascii_case("vrml") {
+            return Some(Format::Wrl);
+        }
+        Format::ALL.into_iter().find(|f| ext.eq_ignore_ascii_case(f.name()))
     }
 
-    /// The lowercase extension without its dot: "obj", "off", "ply", "stl".
+    /// The lowercase extension without its dot: "obj", "off", "ply", "stl", "wrl".
     pub fn name(self) -> &'static str {
         match self {
             Format::Obj => "obj",
             Format::Off => "off",
             Format::Ply => "ply",
             Format::Stl => "stl",
+            Format::Wrl => "wrl",
         }
     }
 }
@@ -121,6 +131,7 @@ pub fn parse(bytes: &[u8], format: Format) -> Result<TriMesh, ParseError> {
         Format::Off => off::parse(bytes),
         Format::Ply => ply::parse(bytes),
         Format::Stl => stl::parse(bytes),
+        Format::Wrl => wrl::parse(bytes),
     }
 }
 
@@ -578,9 +589,13 @@ mod tests {
         assert_eq!(Format::from_path(Path::new("x.off")), Some(Format::Off));
         assert_eq!(Format::from_path(Path::new("x.Ply")), Some(Format::Ply));
         assert_eq!(Format::from_path(Path::new("x.stl")), Some(Format::Stl));
+        assert_eq!(Format::from_path(Path::new("x.wrl")), Some(Format::Wrl));
+        assert_eq!(Format::from_path(Path::new("x.WRL")), Some(Format::Wrl));
+        assert_eq!(Format::from_path(Path::new("x.vrml")), Some(Format::Wrl));
         assert_eq!(Format::from_path(Path::new("x.obj.gz")), None);
+        assert_eq!(Format::from_path(Path::new("x.wrz")), None);
         assert_eq!(Format::from_path(Path::new("obj")), None);
-        for f in [Format::Obj, Format::Off, Format::Ply, Format::Stl] {
+        for f in Format::ALL {
             let path = PathBuf::from(format!("m.{}", f.name()));
             assert_eq!(Format::from_path(&path), Some(f));
         }
@@ -755,6 +770,25 @@ end_header
         out
     }
 
+    /// The cube as a VRML `Shape` holding one `IndexedFaceSet` of quads (no header).
+    pub(super) fn cube_wrl_shape() -> String {
+        let points: Vec<String> =
+            CUBE_V.iter().map(|p| format!("{} {} {}", p[0], p[1], p[2])).collect();
+        let index: Vec<String> =
+            CUBE_QUADS.iter().map(|q| format!("{} {} {} {} -1", q[0], q[1], q[2], q[3])).collect();
+        format!(
+            "Shape {{\n  geometry IndexedFaceSet {{\n    coord Coordinate {{ point [ {} ] }}\n    \
+             coordIndex [ {} ]\n  }}\n}}\n",
+            points.join(", "),
+            index.join(" ")
+        )
+    }
+
+    /// The cube as a whole VRML 2.0 file.
+    pub(super) fn cube_wrl() -> String {
+        format!("#VRML V2.0 utf8\n# unit cube\n{}", cube_wrl_shape())
+    }
+
     /// One suite over every implementation: the cube in each encoding gives one triangle set.
     #[test]
     fn cube_is_the_same_in_every_format() {
@@ -768,6 +802,7 @@ end_header
             ("stl ascii", cube_stl_ascii().into_bytes(), Format::Stl),
             ("stl binary", cube_stl_binary(b"binary cube"), Format::Stl),
             ("stl binary, solid header", cube_stl_binary(b"solid cube"), Format::Stl),
+            ("wrl", cube_wrl().into_bytes(), Format::Wrl),
         ];
         for (name, bytes, format) in cases {
             let mesh = parse(&bytes, format).unwrap_or_else(|e| panic!("{name}: {e}"));
@@ -787,11 +822,12 @@ end_header
         fuzz(&cube_ply_binary(true), ply::parse);
         fuzz(cube_stl_ascii().as_bytes(), stl::parse);
         fuzz(&cube_stl_binary(b"solid but binary"), stl::parse);
+        fuzz(cube_wrl().as_bytes(), wrl::parse);
     }
 
     #[test]
     fn empty_input_is_refused_by_every_format() {
-        for f in [Format::Obj, Format::Off, Format::Ply, Format::Stl] {
+        for f in Format::ALL {
             for input in [&b""[..], b"  \r\n\n"] {
                 let err = parse(input, f).expect_err(f.name());
                 assert_eq!(err.to_string(), "empty file", "{f}");
