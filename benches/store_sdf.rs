@@ -32,7 +32,7 @@ fn main() {
             layout: Layout::Flat,
             discover: Default::default(),
             replace: false,
-            keep_duplicates: false,
+            skip_duplicates: false,
         };
         let meshes = root.join("fixtures/meshes");
         import::run(&store, &[meshes], &opts, &Quiet).unwrap();

@@ -108,9 +108,14 @@ fn import_says_what_it_did_and_corrects_metadata() {
     let o = run_dexnet(&db, &["import", copy.to_str().unwrap(), "--json"]);
     let doc = json(&o);
     assert_eq!(doc["duplicates"][0]["duplicate_of"], "meshes/sphere_r02", "{doc}");
+    assert_eq!(doc["keys"], serde_json::json!(["copies/ball"]), "{doc}");
+    let other = dir.path().join("again");
+    std::fs::create_dir(&other).unwrap();
+    std::fs::copy(meshes.join("sphere_r02.obj"), other.join("ball2.obj")).unwrap();
+    let o = run_dexnet(&db, &["import", other.to_str().unwrap(), "--skip-duplicates", "--json"]);
+    let doc = json(&o);
+    assert_eq!(doc["duplicates"][0]["duplicate_of"], "meshes/sphere_r02", "{doc}");
     assert_eq!(doc["imported"], 0, "{doc}");
-    let o = run_dexnet(&db, &["import", copy.to_str().unwrap(), "--keep-duplicates", "--json"]);
-    assert_eq!(json(&o)["keys"], serde_json::json!(["copies/ball"]), "{}", stdout(&o));
 }
 
 #[test]

@@ -264,7 +264,7 @@ fn make_v1_db(path: &Path) {
         layout: dexnet::pipeline::discover::Layout::Flat,
         discover: Default::default(),
         replace: false,
-        keep_duplicates: false,
+        skip_duplicates: false,
     };
     let paths =
         vec![fixtures().join("formats/cube.obj"), fixtures().join("formats/cube_ascii.ply")];

@@ -31,9 +31,10 @@ pub struct Args {
     /// with another --scanned (its stages are recomputed).
     #[arg(long)]
     replace: bool,
-    /// Import a file even when the same bytes are already stored under another key.
+    /// Leave out files whose bytes are already stored under another key (they are reported as
+    /// duplicates either way).
     #[arg(long)]
-    keep_duplicates: bool,
+    skip_duplicates: bool,
     /// Print one JSON document.
     #[arg(long)]
     json: bool,
@@ -72,7 +73,7 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
             scanned: args.scanned,
         },
         replace: args.replace,
-        keep_duplicates: args.keep_duplicates,
+        skip_duplicates: args.skip_duplicates,
     };
     let bar = super::progress::Bar::new(args.json);
     let report = import::run(&store, &args.paths, &opts, &bar)?;
@@ -125,8 +126,13 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         }
         for (p, k, of) in &report.duplicates {
             t.push_str(&format!(
-                "{} ({k}) has the same bytes as {of}: not imported again (--keep-duplicates imports it)\n",
-                p.display()
+                "{} ({k}) has the same bytes as {of}{}\n",
+                p.display(),
+                if args.skip_duplicates {
+                    ": left out"
+                } else {
+                    " (imported; --skip-duplicates leaves such files out)"
+                }
             ));
         }
         t.push_str(&format!(

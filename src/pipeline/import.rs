@@ -23,8 +23,9 @@ pub struct ImportOptions {
     /// Replace an object whose key exists with different content (or the same file imported
     /// with another `--scanned`, which changes its scale).
     pub replace: bool,
-    /// Import a file even when an object of the same bytes exists under another key.
-    pub keep_duplicates: bool,
+    /// Leave out a file whose bytes an object under another key already has (it is reported
+    /// either way).
+    pub skip_duplicates: bool,
 }
 
 /// What an import did.
@@ -35,8 +36,8 @@ pub struct ImportReport {
     pub unchanged: Vec<String>,
     /// Keys whose category changed (same content): `(key, old, new)`.
     pub relabelled: Vec<(String, Option<String>, String)>,
-    /// Files with the same bytes as an object already stored under another key, not imported:
-    /// `(path, key it would have had, the existing key)`.
+    /// Files with the same bytes as an object already stored under another key (imported
+    /// unless `skip_duplicates`): `(path, its key, the first key with those bytes)`.
     pub duplicates: Vec<(PathBuf, String, String)>,
     pub failed: Vec<Rejected>,
     /// Non-mesh files skipped in the folders walked, by extension.
@@ -103,18 +104,17 @@ pub fn run(
                 }
                 Outcome::Ready(b) => {
                     let (mut rec, mesh) = *b;
-                    // The same bytes under another key (stored, or earlier in this import).
+                    // The same bytes under another key (stored, or earlier in this import):
+                    // reported, and imported unless asked not to (datasets repeat models).
                     if let Some(first) = by_hash.get(&rec.content_hash)
                         && *first != rec.key
-                        && !opts.keep_duplicates
                     {
-                        report.duplicates.push((
-                            rec.source_path.clone().into(),
-                            rec.key,
-                            first.clone(),
-                        ));
-                        progress.advance(1);
-                        continue;
+                        let path = rec.source_path.clone().into();
+                        report.duplicates.push((path, rec.key.clone(), first.clone()));
+                        if opts.skip_duplicates {
+                            progress.advance(1);
+                            continue;
+                        }
                     }
                     by_hash.entry(rec.content_hash).or_insert_with(|| rec.key.clone());
                     let mut tx = store.write()?;
