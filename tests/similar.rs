@@ -89,7 +89,7 @@ fn similar_matches_brute_force_and_mesh_queries_change_nothing() {
 
     let o = run_dexnet(&db, &["similar", "no/such", "--json"]);
     assert_eq!(o.status.code(), Some(1));
-    assert!(stderr(&o).contains("no object no/such"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("no object \"no/such\""), "{}", stderr(&o));
 }
 
 #[test]

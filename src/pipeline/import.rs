@@ -71,18 +71,24 @@ pub fn run(
     let found = discover::discover(paths, opts.layout, &opts.discover);
     let mut report =
         ImportReport { failed: found.rejected, skipped: found.skipped, ..Default::default() };
-    let mut by_hash: HashMap<[u8; 32], String> = HashMap::new();
+    // The first key (by write generation) that holds each content.
+    let mut first: HashMap<[u8; 32], (u64, String)> = HashMap::new();
     let existing: HashMap<String, Existing> = {
         let r = store.read()?;
         r.objects()?
             .into_iter()
             .map(|o| {
-                by_hash.entry(o.content_hash).or_insert_with(|| o.key.clone());
+                let e = first.entry(o.content_hash).or_insert((o.generation, o.key.clone()));
+                if o.generation < e.0 {
+                    *e = (o.generation, o.key.clone());
+                }
                 let e = Existing { hash: o.content_hash, category: o.category, scanned: o.scanned };
                 (o.key, e)
             })
             .collect()
     };
+    let mut by_hash: HashMap<[u8; 32], String> =
+        first.into_iter().map(|(h, (_, k))| (h, k)).collect();
     progress.start("importing", found.candidates.len() as u64);
     // Work in batches so memory stays bounded by a few meshes per thread, while every commit
     // still happens in discovery order.
