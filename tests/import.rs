@@ -270,3 +270,130 @@ fn killed_import_leaves_a_database_that_checks() {
     let n = json(&run_dexnet(&db, &["ls", "--json"]))["objects"].as_array().unwrap().len();
     assert_eq!(n, total);
 }
+
+const CUBE_OBJ: &str = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n\
+    f 1 4 3 2\nf 5 6 7 8\nf 1 2 6 5\nf 2 3 7 6\nf 3 4 8 7\nf 4 1 5 8\n";
+
+#[test]
+fn urdf_objects_import_at_their_scale() {
+    let dir = tempfile::tempdir().unwrap();
+    let set = dir.path().join("objects");
+    for (name, scale) in [("small", 0.03), ("large", 0.06)] {
+        let d = set.join(name);
+        std::fs::create_dir_all(&d).unwrap();
+        std::fs::write(d.join("cube.obj"), CUBE_OBJ).unwrap();
+        std::fs::write(
+            d.join(format!("{name}.urdf")),
+            format!(
+                r#"<robot name="{name}"><link name="base"><visual><geometry>
+                   <mesh filename="cube.obj" scale="{scale} {scale} {scale}"/></geometry></visual></link></robot>"#
+            ),
+        )
+        .unwrap();
+    }
+    std::fs::write(set.join("notes.txt"), "not an object").unwrap();
+    let db = init(dir.path());
+    let o = run_dexnet(&db, &["import", set.to_str().unwrap(), "--layout", "urdf", "--json"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let doc = json(&o);
+    assert_eq!(
+        doc["keys"],
+        serde_json::json!(["objects/large/large", "objects/small/small"]),
+        "{doc}"
+    );
+    for (key, side) in [("objects/small/small", 0.03), ("objects/large/large", 0.06)] {
+        let show = json(&run_dexnet(&db, &["show", key, "--json"]));
+        assert_eq!(show["format"], "urdf", "{show}");
+        assert_eq!(show["scanned"], true, "a URDF's size is kept: {show}");
+        let (lo, hi) = (&show["bbox"]["min"], &show["bbox"]["max"]);
+        for k in 0..3 {
+            let extent = hi[k].as_f64().unwrap() - lo[k].as_f64().unwrap();
+            assert!((extent - side).abs() < 1e-6, "{key}: extent {extent}, want {side}");
+        }
+    }
+    // A URDF whose mesh is missing is reported, the rest imported.
+    std::fs::write(set.join("small/broken.urdf"), r#"<robot name="b"><link name="l"><visual><geometry><mesh filename="gone.obj"/></geometry></visual></link></robot>"#).unwrap();
+    let o = run_dexnet(&db, &["import", set.to_str().unwrap(), "--layout", "urdf", "--json"]);
+    assert_eq!(o.status.code(), Some(1));
+    let doc = json(&o);
+    assert!(
+        doc["failed"][0]["error"].as_str().unwrap().contains("gone.obj cannot be read"),
+        "{doc}"
+    );
+    assert_eq!(doc["unchanged"], 2, "{doc}");
+}
+
+#[test]
+fn a_manifest_names_keys_and_categories() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    std::fs::create_dir_all(data.join("cups")).unwrap();
+    std::fs::write(data.join("cups/a.obj"), CUBE_OBJ).unwrap();
+    std::fs::copy(fixtures().join("meshes/sphere_r02.obj"), data.join("cups/b.obj")).unwrap();
+    std::fs::write(data.join("readme.txt"), "x").unwrap();
+    let table = data.join("list.tsv");
+    std::fs::write(
+        &table,
+        "file\tkey\tcategory\tscanned\n\
+         cups/a.obj\tmine/cube\tbox\tno\n\
+         cups/b.obj\t\tcup\tyes\n\
+         readme.txt\t\t\t\n\
+         cups/a.obj\tmine/other\tbox\tmaybe\n",
+    )
+    .unwrap();
+    let db = init(dir.path());
+    let o = run_dexnet(&db, &["import", "--manifest", table.to_str().unwrap(), "--json"]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let doc = json(&o);
+    assert_eq!(doc["keys"], serde_json::json!(["mine/cube", "cups/b"]), "{doc}");
+    let failed: Vec<&str> =
+        doc["failed"].as_array().unwrap().iter().map(|f| f["error"].as_str().unwrap()).collect();
+    assert_eq!(failed.len(), 2, "{doc}");
+    assert!(failed.iter().any(|e| e.starts_with("row 4: readme.txt is not a mesh")), "{failed:?}");
+    assert!(failed.iter().any(|e| e.starts_with("row 5: scanned \"maybe\"")), "{failed:?}");
+    let ls = json(&run_dexnet(&db, &["ls", "--json"]));
+    let cats: BTreeMap<String, String> = ls["objects"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|o| (o["key"].as_str().unwrap().into(), o["category"].as_str().unwrap().into()))
+        .collect();
+    assert_eq!(cats["mine/cube"], "box");
+    assert_eq!(cats["cups/b"], "cup");
+    assert_eq!(json(&run_dexnet(&db, &["show", "cups/b", "--json"]))["scanned"], true);
+    // The table of the shared corpus reads as one, too (its first rows).
+    let corpus = shared_meshes().parent().unwrap().join("corpus/manifest.tsv");
+    if corpus.exists() {
+        let head: String = std::fs::read_to_string(&corpus)
+            .unwrap()
+            .lines()
+            .take(4)
+            .map(|l| format!("{l}\n"))
+            .collect();
+        // Paths are relative to the table: a copy of its head beside a link to the corpus.
+        std::os::unix::fs::symlink(corpus.parent().unwrap(), dir.path().join("corpus")).unwrap();
+        let fixed: String = head
+            .lines()
+            .enumerate()
+            .map(|(i, l)| {
+                let mut f: Vec<String> = l.split('\t').map(str::to_string).collect();
+                if i > 0 {
+                    f[2] = format!("corpus/{}", f[2]);
+                }
+                format!("{}\n", f.join("\t"))
+            })
+            .collect();
+        let copy = dir.path().join("corpus-head.tsv");
+        std::fs::write(&copy, fixed).unwrap();
+        let db2 = dir.path().join("corpus.redb");
+        assert!(run_dexnet(&db2, &["init"]).status.success());
+        let o = run_dexnet(&db2, &["import", "--manifest", copy.to_str().unwrap(), "--json"]);
+        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+        let ls = json(&run_dexnet(&db2, &["ls", "--json"]));
+        assert_eq!(ls["objects"].as_array().unwrap().len(), 3, "{ls}");
+        for o in ls["objects"].as_array().unwrap() {
+            assert!(o["key"].as_str().unwrap().starts_with("corpus/"), "{o}");
+            assert!(o["category"].is_string() && o["dataset"].is_string(), "{o}");
+        }
+    }
+}

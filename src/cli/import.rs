@@ -10,12 +10,17 @@ use crate::store::{Access, Store};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// Mesh files or folders.
-    #[arg(required = true)]
+    /// Mesh files, URDF files or folders.
+    #[arg(required_unless_present = "manifest")]
     paths: Vec<PathBuf>,
     /// How folder contents map to keys and categories.
     #[arg(long, value_enum, default_value_t = LayoutArg::Auto)]
     layout: LayoutArg,
+    /// A table of the files to import, with keys and categories (`--layout manifest`): tab- or
+    /// comma-separated with a header; a `file` (or `path`) column relative to the table, and
+    /// optional `key`, `category`, `scanned`, `dataset` columns.
+    #[arg(long, value_name = "FILE.tsv")]
+    manifest: Option<PathBuf>,
     /// A PSB-format class file giving categories (PSB and SHREC layouts).
     #[arg(long, value_name = "FILE.cla")]
     classes: Option<PathBuf>,
@@ -48,6 +53,8 @@ enum LayoutArg {
     Shrec,
     Modelnet,
     Ycb,
+    Urdf,
+    Manifest,
 }
 
 impl From<LayoutArg> for Layout {
@@ -59,6 +66,8 @@ impl From<LayoutArg> for Layout {
             LayoutArg::Shrec => Layout::Shrec,
             LayoutArg::Modelnet => Layout::Modelnet,
             LayoutArg::Ycb => Layout::Ycb,
+            LayoutArg::Urdf => Layout::Urdf,
+            LayoutArg::Manifest => Layout::Manifest,
         }
     }
 }
@@ -71,6 +80,7 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
             classes: args.classes.clone(),
             category: args.category.clone(),
             scanned: args.scanned,
+            manifest: args.manifest.clone(),
         },
         replace: args.replace,
         skip_duplicates: args.skip_duplicates,

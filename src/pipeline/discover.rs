@@ -6,8 +6,17 @@
 //! - `modelnet`: `<class>/<split>/<class>_NNNN.off`; key `modelnet/<class>_NNNN`.
 //! - `ycb`: `<name>/google_16k/textured.obj`, else a mesh in `tsdf/` or `poisson/`; key
 //!   `ycb/<name>`, always scanned.
-//! - `auto`: recognises the four above in a folder, takes a folder with mesh files as `flat`, and
-//!   otherwise looks at each subfolder in turn.
+//! - `urdf`: every `.urdf` under the folder, imported as the mesh its visual geometry names at
+//!   its scale (`pipeline::urdf`), metric (never rescaled); key `<folder>/<relative path without
+//!   extension>`.
+//! - `manifest`: the rows of a table (`--manifest FILE.tsv|.csv`, tab or comma separated, with
+//!   a header): a `file` (or `path`) column relative to the table, and optional `key`,
+//!   `category`, `scanned` (yes/no) and `dataset` (or `source`) columns; the key defaults to the
+//!   path without extension, the dataset to its first folder. A row naming a `.urdf` imports it
+//!   as the `urdf` layout does. The manifests of `../shared/corpus` and `tools/gather_corpus.sh`
+//!   are such tables.
+//! - `auto`: recognises psb, shrec, modelnet and ycb in a folder, takes a folder with mesh files
+//!   as `flat`, and otherwise looks at each subfolder in turn.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -23,6 +32,9 @@ pub enum Layout {
     Shrec,
     Modelnet,
     Ycb,
+    Urdf,
+    /// The rows of [`DiscoverOptions::manifest`]; paths given beside it are refused.
+    Manifest,
 }
 
 impl Layout {
@@ -34,6 +46,8 @@ impl Layout {
             Layout::Shrec => "shrec",
             Layout::Modelnet => "modelnet",
             Layout::Ycb => "ycb",
+            Layout::Urdf => "urdf",
+            Layout::Manifest => "manifest",
         }
     }
 }
@@ -63,6 +77,8 @@ pub struct DiscoverOptions {
     pub classes: Option<PathBuf>,
     pub category: Option<String>,
     pub scanned: bool,
+    /// The table of `--layout manifest`.
+    pub manifest: Option<PathBuf>,
 }
 
 /// The result of looking at the paths given on the command line.
@@ -89,7 +105,22 @@ pub fn discover(paths: &[PathBuf], layout: Layout, opts: &DiscoverOptions) -> Di
         },
         None => None,
     };
-    for path in paths {
+    if layout == Layout::Manifest || opts.manifest.is_some() {
+        match &opts.manifest {
+            Some(m) => read_manifest(m, &mut d),
+            None => d.rejected.push(Rejected {
+                path: PathBuf::from("--layout manifest"),
+                error: "give the table with --manifest FILE.tsv".into(),
+            }),
+        }
+        for p in paths {
+            d.rejected.push(Rejected {
+                path: p.clone(),
+                error: "with --manifest, the table names the files; give no paths beside it".into(),
+            });
+        }
+    }
+    for path in paths.iter().filter(|_| layout != Layout::Manifest && opts.manifest.is_none()) {
         let meta = match std::fs::metadata(path) {
             Ok(m) => m,
             Err(e) => {
@@ -102,6 +133,19 @@ pub fn discover(paths: &[PathBuf], layout: Layout, opts: &DiscoverOptions) -> Di
         };
         if meta.is_dir() {
             walk_root(path, layout, classes.as_ref(), &mut d);
+        } else if is_urdf(path) {
+            let parent =
+                path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+            let stem =
+                path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+            d.candidates.push(Candidate {
+                path: path.clone(),
+                key: format!("{}/{stem}", dir_name(parent)),
+                dataset: dir_name(parent),
+                category: None,
+                split: None,
+                scanned: true,
+            });
         } else {
             single_file(path, layout, classes.as_ref(), &mut d);
         }
@@ -309,7 +353,141 @@ fn walk_root(dir: &Path, layout: Layout, classes: Option<&Classes>, d: &mut Disc
         Layout::Psb | Layout::Shrec => walk_psb(dir, layout, classes, d),
         Layout::Modelnet => walk_modelnet(dir, d),
         Layout::Ycb => walk_ycb(dir, d),
+        Layout::Urdf => {
+            let name = dir_name(dir);
+            walk_urdf(dir, dir, &name, d);
+        }
+        // Handled before any folder is walked.
+        Layout::Manifest => {}
     }
+}
+
+/// Whether `p` names a URDF file.
+pub fn is_urdf(p: &Path) -> bool {
+    p.extension().is_some_and(|e| e.eq_ignore_ascii_case("urdf"))
+}
+
+fn walk_urdf(root: &Path, dir: &Path, dataset: &str, d: &mut Discovery) {
+    for p in entries(dir, d) {
+        if p.is_dir() {
+            walk_urdf(root, &p, dataset, d);
+        } else if is_urdf(&p) {
+            match rel_key(root, &p) {
+                Some(rel) => d.candidates.push(Candidate {
+                    key: format!("{dataset}/{rel}"),
+                    dataset: dataset.into(),
+                    category: None,
+                    split: None,
+                    // A URDF gives the size the object is simulated at: kept.
+                    scanned: true,
+                    path: p,
+                }),
+                None => d
+                    .rejected
+                    .push(Rejected { path: p, error: "file name is not valid UTF-8".into() }),
+            }
+        }
+    }
+}
+
+/// The rows of a manifest table (see the module docs).
+fn read_manifest(table: &Path, d: &mut Discovery) {
+    let reject = |d: &mut Discovery, error: String| {
+        d.rejected.push(Rejected { path: table.to_path_buf(), error })
+    };
+    let text = match std::fs::read_to_string(table) {
+        Ok(t) => t,
+        Err(e) => return reject(d, format!("cannot read the manifest: {}", io_reason(&e))),
+    };
+    let sep =
+        if table.extension().is_some_and(|e| e.eq_ignore_ascii_case("csv")) { ',' } else { '\t' };
+    let mut lines =
+        text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty() && !l.starts_with('#'));
+    let Some((_, header)) = lines.next() else { return reject(d, "the manifest is empty".into()) };
+    let cols: Vec<String> =
+        split_row(header, sep).into_iter().map(|c| c.trim().to_ascii_lowercase()).collect();
+    let col = |names: &[&str]| cols.iter().position(|c| names.contains(&c.as_str()));
+    let Some(file_col) = col(&["file", "path"]) else {
+        return reject(
+            d,
+            format!("the manifest's header has no file (or path) column: {}", cols.join(", ")),
+        );
+    };
+    let (key_col, cat_col, scan_col, set_col) = (
+        col(&["key"]),
+        col(&["category", "class"]),
+        col(&["scanned"]),
+        col(&["dataset", "source"]),
+    );
+    let dir = table.parent().unwrap_or(Path::new("."));
+    for (i, line) in lines {
+        let row = split_row(line, sep);
+        let get = |c: Option<usize>| {
+            c.and_then(|c| row.get(c)).map(|s| s.trim()).filter(|s| !s.is_empty())
+        };
+        let at = |e: String| Rejected {
+            path: table.to_path_buf(),
+            error: format!("row {}: {e}", i + 1),
+        };
+        let Some(file) = get(Some(file_col)) else {
+            d.rejected.push(at("no file".into()));
+            continue;
+        };
+        let path = dir.join(file);
+        if !is_urdf(&path) && Format::from_path(&path).is_none() {
+            d.rejected.push(at(format!("{file} is not a mesh or URDF file")));
+            continue;
+        }
+        let rel = Path::new(file).with_extension("");
+        let key = match get(key_col) {
+            Some(k) => k.to_string(),
+            None => rel.to_string_lossy().replace('\\', "/"),
+        };
+        let dataset = get(set_col)
+            .map(str::to_string)
+            .unwrap_or_else(|| key.split('/').next().unwrap_or("manifest").to_string());
+        let scanned = match get(scan_col).map(str::to_ascii_lowercase).as_deref() {
+            None => is_urdf(&path),
+            Some("yes" | "true" | "1") => true,
+            Some("no" | "false" | "0") => false,
+            Some(other) => {
+                d.rejected.push(at(format!("scanned {other:?} is not yes or no")));
+                continue;
+            }
+        };
+        d.candidates.push(Candidate {
+            path,
+            key,
+            dataset,
+            category: get(cat_col).map(str::to_string),
+            split: None,
+            scanned,
+        });
+    }
+}
+
+/// One row's fields: split on `sep`, with CSV double quotes (`""` inside a quoted field).
+fn split_row(line: &str, sep: char) -> Vec<String> {
+    let mut out = vec![String::new()];
+    let (mut quoted, mut chars) = (false, line.chars().peekable());
+    while let Some(c) = chars.next() {
+        match c {
+            '"' if quoted && chars.peek() == Some(&'"') => {
+                chars.next();
+                if let Some(s) = out.last_mut() {
+                    s.push('"');
+                }
+            }
+            '"' => quoted = !quoted,
+            c if c == sep && !quoted => out.push(String::new()),
+            c => {
+                if let Some(s) = out.last_mut() {
+                    s.push(c)
+                }
+            }
+        }
+    }
+    out
 }
 
 /// Below the top folder, `auto` stays quiet about folders without meshes (textures, docs).

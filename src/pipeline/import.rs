@@ -154,6 +154,15 @@ pub fn run(
 
 fn prepare(c: &Candidate, existing: Option<&Existing>, replace: bool) -> Outcome {
     let fail = |error: String| Outcome::Failed(Rejected { path: c.path.clone(), error });
+    if super::discover::is_urdf(&c.path) {
+        return match super::urdf::load(&c.path, MAX_FILE_BYTES) {
+            // The hash covers the URDF and every mesh it names.
+            Ok(l) => {
+                finish(c, existing, replace, blake3::hash(&l.bytes).into(), || Ok(l.mesh), "urdf")
+            }
+            Err(e) => fail(e),
+        };
+    }
     let Some(format) = Format::from_path(&c.path) else {
         return fail("not a mesh file (expected .obj, .off, .ply, .stl or .wrl)".into());
     };
@@ -173,6 +182,27 @@ fn prepare(c: &Candidate, existing: Option<&Existing>, replace: bool) -> Outcome
         Err(e) => return fail(format!("cannot read it: {e}")),
     };
     let hash: [u8; 32] = blake3::hash(&bytes).into();
+    finish(
+        c,
+        existing,
+        replace,
+        hash,
+        move || import::parse(&bytes, format).map_err(|e| e.to_string()),
+        format.name(),
+    )
+}
+
+/// The rest of [`prepare`] once the content hash is known: compare with what is stored, then
+/// parse (only when needed), preprocess and encode.
+fn finish(
+    c: &Candidate,
+    existing: Option<&Existing>,
+    replace: bool,
+    hash: [u8; 32],
+    parse: impl FnOnce() -> Result<crate::mesh::TriMesh, String>,
+    format_name: &str,
+) -> Outcome {
+    let fail = |error: String| Outcome::Failed(Rejected { path: c.path.clone(), error });
     match existing {
         // The same file with another --scanned is another mesh (its scale changes).
         Some(e) if e.hash == hash && e.scanned != c.scanned && !replace => {
@@ -199,11 +229,10 @@ fn prepare(c: &Candidate, existing: Option<&Existing>, replace: bool) -> Outcome
         }
         _ => {}
     }
-    let parsed = match import::parse(&bytes, format) {
+    let parsed = match parse() {
         Ok(m) => m,
-        Err(e) => return fail(e.to_string()),
+        Err(e) => return fail(e),
     };
-    drop(bytes);
     let can = match preprocess::canonicalize(&parsed, c.scanned) {
         Ok(can) => can,
         Err(e) => return fail(e.to_string()),
@@ -240,7 +269,7 @@ fn prepare(c: &Candidate, existing: Option<&Existing>, replace: bool) -> Outcome
         split: c.split.clone(),
         scanned: c.scanned,
         source_path: c.path.display().to_string(),
-        source_format: format.name().into(),
+        source_format: format_name.into(),
         content_hash: hash,
         generation: 0,
         obj_from_file: m,
