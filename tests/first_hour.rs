@@ -198,6 +198,33 @@ fn a_build_names_what_went_short_and_ls_finds_it() {
     assert!(pfs.windows(2).all(|w| w[0] >= w[1]), "{pfs:?}");
     fails_with(&db, &["ls", "--where", "colour=red"], "unknown field");
 
+    // `stats` agrees with the grasp table an export writes (an independent path to the labels).
+    let st = json(&run_dexnet(&db, &["stats", "--json"]));
+    assert_eq!(st["objects"], 13, "{st}");
+    assert_eq!(st["by_dataset"], serde_json::json!({"meshes": 13}), "{st}");
+    assert_eq!(st["stages"]["quality"], 13, "{st}");
+    assert!(st["tables"]["sdf"].as_u64().unwrap() > 13 * 4 * 48 * 48 * 48, "{st}");
+    let csv = dir.path().join("all.csv");
+    let o = run_dexnet(&db, &["export", "--format", "csv", "--out", csv.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = header.iter().position(|h| *h == "pf").unwrap();
+    let mut pf: Vec<f64> = lines
+        .filter_map(|l| l.split(',').nth(col)?.parse::<f64>().ok())
+        .filter(|x| x.is_finite())
+        .collect();
+    pf.sort_by(f64::total_cmp);
+    assert_eq!(st["labelled_grasps"].as_u64().unwrap() as usize, pf.len(), "{st}");
+    let median = if pf.len() % 2 == 1 {
+        pf[pf.len() / 2]
+    } else {
+        (pf[pf.len() / 2 - 1] + pf[pf.len() / 2]) / 2.0
+    };
+    assert!((st["pf"]["median"].as_f64().unwrap() - median).abs() < 1e-12, "{st} vs {median}");
+    assert_eq!(st["pf"]["max"].as_f64().unwrap(), pf[pf.len() - 1]);
+
     // rm takes globs; compact gives the space back.
     let o = run_dexnet(&db, &["rm", "meshes/box_*", "--json"]);
     assert_eq!(

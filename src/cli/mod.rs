@@ -20,6 +20,7 @@ mod rm;
 mod sdf;
 mod show;
 mod similar;
+mod stats;
 
 use std::path::PathBuf;
 
@@ -46,6 +47,8 @@ enum Command {
     Build(build::Args),
     /// List the objects.
     Ls(ls::Args),
+    /// The dataset at a glance: objects per dataset and category, stages, grasps, P_F, sizes.
+    Stats(stats::Args),
     /// Remove objects and everything derived from them.
     Rm(rm::Args),
     /// Show one object's metadata and stages.
@@ -163,6 +166,7 @@ fn dispatch(cli: &Cli) -> anyhow::Result<i32> {
         Command::Import(a) => import::run(&cli.db, a),
         Command::Build(a) => build::run(&cli.db, a),
         Command::Ls(a) => ls::run(&cli.db, a),
+        Command::Stats(a) => stats::run(&cli.db, a),
         Command::Rm(a) => rm::run(&cli.db, a),
         Command::Show(a) => show::run(&cli.db, a),
         Command::Similar(a) => similar::run(&cli.db, a),

@@ -17,6 +17,7 @@ pub mod shard;
 pub mod similar;
 pub mod stage;
 pub mod stages;
+pub mod stats;
 pub mod urdf;
 
 /// How a job tells its caller what it is doing. The cli turns this into a progress bar on a

@@ -530,6 +530,49 @@ impl ReadTx {
             .map_err(|e| StoreError::corrupt("meshes", key, e))
     }
 
+    /// The P_F of every labelled grasp of `key`, read in place (empty before labelling).
+    pub fn pf_values(&self, key: &str) -> Result<Vec<f64>, StoreError> {
+        let Some(t) = open_optional(&self.txn, tables::GRASPS)? else { return Ok(Vec::new()) };
+        let Some(v) = t.get(key)? else { return Ok(Vec::new()) };
+        let set: &v1::ArchivedGraspSetRecord =
+            records::access(v.value()).map_err(|e| StoreError::corrupt("grasps", key, e))?;
+        Ok(set
+            .quality
+            .as_ref()
+            .map_or_else(Vec::new, |q| q.labels.iter().map(|l| l.pf.to_native()).collect()))
+    }
+
+    /// Bytes each table takes in the file (its stored entries, the tree pages above them and
+    /// their unused room), in `tables::ALL` order; a table not created yet takes 0.
+    pub fn table_bytes(&self) -> Result<Vec<(&'static str, u64)>, StoreError> {
+        fn one<K: redb::Key + 'static, V: redb::Value + 'static>(
+            txn: &redb::ReadTransaction,
+            def: redb::TableDefinition<K, V>,
+        ) -> Result<u64, StoreError> {
+            Ok(match open_optional(txn, def)? {
+                Some(t) => {
+                    let s = t.stats()?;
+                    s.stored_bytes() + s.metadata_bytes() + s.fragmented_bytes()
+                }
+                None => 0,
+            })
+        }
+        let t = &self.txn;
+        Ok(vec![
+            ("meta", one(t, tables::META)?),
+            ("objects", one(t, tables::OBJECTS)?),
+            ("meshes", one(t, tables::MESHES)?),
+            ("sdf", one(t, tables::SDFS)?),
+            ("grasps", one(t, tables::GRASPS)?),
+            ("features", one(t, tables::FEATURES)?),
+            ("embeddings", one(t, tables::EMBEDDINGS)?),
+            ("similarity", one(t, tables::SIMILARITY)?),
+            ("models", one(t, tables::MODELS)?),
+            ("releases", one(t, tables::RELEASES)?),
+            ("blobs", one(t, tables::BLOBS)?),
+        ])
+    }
+
     /// The stages an object has, its grasp count and its best P_F, read in place (`ls` asks
     /// this for every object, so no grasp is copied).
     pub fn summary(&self, key: &str) -> Result<ObjectSummary, StoreError> {

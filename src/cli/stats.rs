@@ -1,0 +1,92 @@
+//! `dexnet stats`: the dataset at a glance (objects per dataset and category, stages, grasps,
+//! the P_F distribution, bytes per table, schema version and generation).
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use serde_json::json;
+
+use crate::pipeline::stats::{self, Quartiles};
+use crate::store::{Access, Store};
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// How many categories to list (the largest first; all with --json).
+    #[arg(long, default_value_t = 20)]
+    categories: usize,
+    /// Print one JSON document.
+    #[arg(long)]
+    json: bool,
+}
+
+fn quartiles(q: &Option<Quartiles>) -> String {
+    match q {
+        Some(q) => format!(
+            "min {:.3}  q1 {:.3}  median {:.3}  q3 {:.3}  max {:.3}",
+            q.min, q.q1, q.median, q.q3, q.max
+        ),
+        None => "-".into(),
+    }
+}
+
+pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
+    let store = Store::open(db, Access::Read)?;
+    let s = stats::stats(&store.read()?)?;
+    let file_bytes = std::fs::metadata(db).map(|m| m.len()).unwrap_or(0);
+    if args.json {
+        let mut doc = serde_json::to_value(&s)?;
+        doc["stages"] = json!(
+            s.stages
+                .iter()
+                .map(|(k, v)| (k.to_string(), json!(v)))
+                .collect::<serde_json::Map<_, _>>()
+        );
+        doc["tables"] = json!(
+            s.tables
+                .iter()
+                .map(|(k, v)| (k.to_string(), json!(v)))
+                .collect::<serde_json::Map<_, _>>()
+        );
+        doc["file_bytes"] = json!(file_bytes);
+        super::output::json(&doc)?;
+        return Ok(0);
+    }
+    let mut t = String::new();
+    let _ = writeln!(
+        t,
+        "{}: schema {}, generation {}, {:.1} MB",
+        db.display(),
+        s.schema_version,
+        s.generation,
+        file_bytes as f64 / 1e6
+    );
+    let _ = writeln!(t, "objects     {}", s.objects);
+    let sets: Vec<String> = s.by_dataset.iter().map(|(k, v)| format!("{k} {v}")).collect();
+    let _ = writeln!(t, "datasets    {}", sets.join(", "));
+    let mut cats: Vec<(&String, &usize)> = s.by_category.iter().collect();
+    cats.sort_by(|a, b| b.1.cmp(a.1).then(a.0.cmp(b.0)));
+    let shown: Vec<String> =
+        cats.iter().take(args.categories).map(|(k, v)| format!("{k} {v}")).collect();
+    let more = cats.len().saturating_sub(args.categories);
+    let _ = writeln!(
+        t,
+        "categories  {} ({}){}",
+        cats.len(),
+        shown.join(", "),
+        if more > 0 { format!(" and {more} more") } else { String::new() }
+    );
+    let stages: Vec<String> = s.stages.iter().map(|(k, v)| format!("{k} {v}")).collect();
+    let _ = writeln!(t, "stages      {}", stages.join(", "));
+    let _ = writeln!(t, "grasps      {} ({} labelled)", s.grasps, s.labelled_grasps);
+    let _ = writeln!(t, "P_F         {}", quartiles(&s.pf));
+    let _ = writeln!(t, "best P_F    {} (per object)", quartiles(&s.best_pf));
+    let tables: Vec<String> = s
+        .tables
+        .iter()
+        .filter(|(_, b)| *b > 0)
+        .map(|(k, b)| format!("{k} {:.1} MB", *b as f64 / 1e6))
+        .collect();
+    let _ = writeln!(t, "tables      {}", tables.join(", "));
+    super::output::lines(&t)?;
+    Ok(0)
+}

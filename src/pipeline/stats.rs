@@ -1,0 +1,114 @@
+//! `dexnet stats`: what a user asks of a big dataset at a glance, from one snapshot: objects per
+//! dataset and category, how many have each stage, grasps and labelled grasps, the P_F
+//! distribution, the bytes each table takes, the schema version and the last generation.
+
+use std::collections::BTreeMap;
+
+use crate::store::{ReadTx, StoreError};
+
+/// Minimum, quartiles and maximum.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Quartiles {
+    pub min: f64,
+    pub q1: f64,
+    pub median: f64,
+    pub q3: f64,
+    pub max: f64,
+}
+
+impl Quartiles {
+    /// Of `v` (sorted here), by linear interpolation between order statistics (numpy's
+    /// default); `None` for no values.
+    pub fn of(v: &mut [f64]) -> Option<Quartiles> {
+        if v.is_empty() {
+            return None;
+        }
+        v.sort_by(f64::total_cmp);
+        let at = |q: f64| {
+            let x = q * (v.len() - 1) as f64;
+            let (i, f) = (x.floor() as usize, x - x.floor());
+            if i + 1 < v.len() { v[i] + f * (v[i + 1] - v[i]) } else { v[i] }
+        };
+        Some(Quartiles {
+            min: v[0],
+            q1: at(0.25),
+            median: at(0.5),
+            q3: at(0.75),
+            max: v[v.len() - 1],
+        })
+    }
+}
+
+/// The dataset at a glance.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Stats {
+    pub schema_version: u32,
+    pub generation: u64,
+    pub objects: usize,
+    pub by_dataset: BTreeMap<String, usize>,
+    /// Objects per category (`"-"` for none).
+    pub by_category: BTreeMap<String, usize>,
+    /// Objects that have each stage, in build order (`mesh` first).
+    pub stages: Vec<(&'static str, usize)>,
+    pub grasps: usize,
+    pub labelled_grasps: usize,
+    /// Over every labelled grasp.
+    pub pf: Option<Quartiles>,
+    /// Over every labelled object's best grasp.
+    pub best_pf: Option<Quartiles>,
+    /// Bytes per table, in `tables::ALL` order.
+    pub tables: Vec<(&'static str, u64)>,
+}
+
+pub fn stats(r: &ReadTx) -> Result<Stats, StoreError> {
+    let meta = r.meta()?;
+    let objects = r.objects()?;
+    let mut by_dataset = BTreeMap::new();
+    let mut by_category = BTreeMap::new();
+    let mut stage_counts: BTreeMap<&'static str, usize> = BTreeMap::new();
+    let (mut grasps, mut pf, mut best) = (0usize, Vec::new(), Vec::new());
+    for o in &objects {
+        *by_dataset.entry(o.dataset.clone()).or_default() += 1;
+        *by_category.entry(o.category.clone().unwrap_or_else(|| "-".into())).or_default() += 1;
+        let s = r.summary(&o.key)?;
+        for st in &s.stages {
+            *stage_counts.entry(st).or_default() += 1;
+        }
+        grasps += s.grasps.unwrap_or(0);
+        let values = r.pf_values(&o.key)?;
+        if let Some(b) = values.iter().copied().reduce(f64::max) {
+            best.push(b);
+        }
+        pf.extend(values);
+    }
+    let order = ["mesh", "sdf", "grasps", "quality", "features", "embedding", "index"];
+    let stages = order.iter().map(|s| (*s, stage_counts.get(s).copied().unwrap_or(0))).collect();
+    Ok(Stats {
+        schema_version: meta.schema_version,
+        generation: meta.generation,
+        objects: objects.len(),
+        by_dataset,
+        by_category,
+        stages,
+        grasps,
+        labelled_grasps: pf.len(),
+        pf: Quartiles::of(&mut pf),
+        best_pf: Quartiles::of(&mut best),
+        tables: r.table_bytes()?,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Quartiles;
+
+    #[test]
+    fn quartiles_match_numpy() {
+        // numpy.percentile([3, 1, 4, 1, 5, 9, 2, 6], [0, 25, 50, 75, 100]) = 1, 1.75, 3.5, 5.25, 9
+        let q = Quartiles::of(&mut [3.0, 1.0, 4.0, 1.0, 5.0, 9.0, 2.0, 6.0]).unwrap();
+        assert_eq!((q.min, q.q1, q.median, q.q3, q.max), (1.0, 1.75, 3.5, 5.25, 9.0));
+        assert!(Quartiles::of(&mut []).is_none());
+        let one = Quartiles::of(&mut [0.5]).unwrap();
+        assert_eq!((one.min, one.median, one.max), (0.5, 0.5, 0.5));
+    }
+}
