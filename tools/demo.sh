@@ -28,7 +28,7 @@ cargo build --locked
 bin=./target/debug/dexnet
 db=${DEXNET_DB:-demo.redb}
 rm -f "$db"
-say "building $db from fixtures/meshes (13 objects, every stage: about a minute)"
+say "building $db from fixtures/meshes (13 objects, every stage: under a minute)"
 "$bin" --db "$db" init
 "$bin" --db "$db" import fixtures/meshes
 "$bin" --db "$db" build
