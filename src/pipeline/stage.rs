@@ -1,14 +1,15 @@
-//! What a build stage is, and the one runner that drives every per-object stage.
+//! What a build stage is, and the one pass that drives every per-object stage.
 //!
 //! A stage says only what differs: the parameters its records depend on ([`Stage::params`],
 //! declared once: staleness, the build parameters shards are compared by and `check`'s
 //! cross-references all derive from it), where a stored record came from ([`Stage::stored`]),
 //! whether its inputs are ready ([`Stage::upstream`]), how to compute one object
-//! ([`Stage::compute`]) and how to store the result ([`Stage::put`]). The runner does the rest
-//! the same way for all of them: scan one snapshot for what is missing or stale, read the inputs
-//! of a batch in one snapshot, compute (across objects, or one object at a time when the stage
-//! parallelises inside), and commit each object in its own write transaction after the one race
-//! check ([`commit_if_current`]).
+//! ([`Stage::compute`]) and how to store the result ([`Stage::put`]). Its [`Pass`] does the
+//! rest the same way for all of them, one batch of objects at a time (`pipeline::build` runs
+//! every stage's pass over a batch before the next): find in one snapshot which objects of the
+//! batch are missing or stale, read their inputs in one snapshot, compute (across objects, or
+//! one object at a time when the stage parallelises inside), and commit each object in its own
+//! write transaction after the one race check ([`commit_if_current`]).
 
 use rayon::prelude::*;
 
