@@ -384,6 +384,28 @@ pub fn fit_bandwidths(objects: &[ValidationObject], opts: &FitOptions) -> Result
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn a_fit_at_the_edge_of_its_grid_is_reported() {
+        let b = |grasp, gradient, shape| Bandwidths { grasp, gradient, shape };
+        let grid: Vec<(Bandwidths, f64)> = [0.01, 0.1, 1.0]
+            .iter()
+            .flat_map(|&g| [0.5, 5.0].map(move |d| (b(g, d, 2.0), 0.0)))
+            .collect();
+        let fit = |at: Bandwidths, fixed| Fit {
+            bandwidths: at,
+            log_likelihood: 0.0,
+            grid: grid.clone(),
+            evaluations: 0,
+            fixed,
+        };
+        // C_g at the top, C_d inside, C_s fixed (the data could not inform it).
+        let f = fit(b(1.0, 1.0, 2.0), [false, false, true]);
+        assert_eq!(f.at_bounds(), [Some(Bound::Upper), None, None]);
+        let f = fit(b(0.01, 0.5, 2.0), [false, false, false]);
+        assert_eq!(f.at_bounds(), [Some(Bound::Lower), Some(Bound::Lower), None]);
+    }
+
     use super::*;
     use crate::planner::kernel::{GraspFeatures, kernel};
     use rand::{RngExt, SeedableRng};
