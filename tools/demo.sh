@@ -19,7 +19,7 @@ if [ -z "${ORT_DYLIB_PATH:-}" ] && [ ! -e .ort/onnxruntime/capi ]; then
     python3 -m pip install -q --disable-pip-version-check --target .ort onnxruntime==1.31.1
 fi
 if [ ! -x target/debug/dexnet ]; then
-    say "first build: cargo compiles about 150 crates, about 10 minutes on 2 cores (2 on 16);"
+    say "first build: cargo compiles about 150 crates, about 7 minutes on 2 cores;"
     say "the tests (bash tools/setup.sh && cargo test --locked) reuse this build afterwards"
 fi
 # The dev profile (Cargo.toml: optimised dependencies, dexnet at opt-level 1) is the one the
