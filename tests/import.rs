@@ -271,17 +271,20 @@ fn killed_import_leaves_a_database_that_checks() {
     assert_eq!(n, total);
 }
 
-const CUBE_OBJ: &str = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n\
-    f 1 4 3 2\nf 5 6 7 8\nf 1 2 6 5\nf 2 3 7 6\nf 3 4 8 7\nf 4 1 5 8\n";
+/// The fixture cube: 0.05 m on a side.
+fn cube() -> std::path::PathBuf {
+    fixtures().join("formats/cube.obj")
+}
 
 #[test]
 fn urdf_objects_import_at_their_scale() {
     let dir = tempfile::tempdir().unwrap();
     let set = dir.path().join("objects");
-    for (name, scale) in [("small", 0.03), ("large", 0.06)] {
+    // Scales 0.6 and 1.2 of the 5 cm cube: 3 and 6 cm.
+    for (name, scale) in [("small", 0.6), ("large", 1.2)] {
         let d = set.join(name);
         std::fs::create_dir_all(&d).unwrap();
-        std::fs::write(d.join("cube.obj"), CUBE_OBJ).unwrap();
+        std::fs::copy(cube(), d.join("cube.obj")).unwrap();
         std::fs::write(
             d.join(format!("{name}.urdf")),
             format!(
@@ -328,7 +331,7 @@ fn a_manifest_names_keys_and_categories() {
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("data");
     std::fs::create_dir_all(data.join("cups")).unwrap();
-    std::fs::write(data.join("cups/a.obj"), CUBE_OBJ).unwrap();
+    std::fs::copy(cube(), data.join("cups/a.obj")).unwrap();
     std::fs::copy(fixtures().join("meshes/sphere_r02.obj"), data.join("cups/b.obj")).unwrap();
     std::fs::write(data.join("readme.txt"), "x").unwrap();
     let table = data.join("list.tsv");

@@ -70,15 +70,12 @@ pub fn stats(r: &ReadTx) -> Result<Stats, StoreError> {
     for o in &objects {
         *by_dataset.entry(o.dataset.clone()).or_default() += 1;
         *by_category.entry(o.category.clone().unwrap_or_else(|| "-".into())).or_default() += 1;
-        let s = r.summary(&o.key)?;
+        let (s, values) = r.summary_with_pf(&o.key)?;
         for st in &s.stages {
             *stage_counts.entry(st).or_default() += 1;
         }
         grasps += s.grasps.unwrap_or(0);
-        let values = r.pf_values(&o.key)?;
-        if let Some(b) = values.iter().copied().reduce(f64::max) {
-            best.push(b);
-        }
+        best.extend(s.best_pf);
         pf.extend(values);
     }
     let order = ["mesh", "sdf", "grasps", "quality", "features", "embedding", "index"];

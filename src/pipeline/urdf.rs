@@ -150,8 +150,7 @@ pub fn load(path: &Path, max_mesh_bytes: u64) -> Result<Loaded, String> {
 mod tests {
     use super::*;
 
-    const CUBE_OBJ: &str = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n\
-        f 1 4 3 2\nf 5 6 7 8\nf 1 2 6 5\nf 2 3 7 6\nf 3 4 8 7\nf 4 1 5 8\n";
+    use crate::mesh::import::tests::CUBE_OBJ;
 
     fn urdf(mesh: &str, extra: &str) -> String {
         format!(

@@ -530,18 +530,6 @@ impl ReadTx {
             .map_err(|e| StoreError::corrupt("meshes", key, e))
     }
 
-    /// The P_F of every labelled grasp of `key`, read in place (empty before labelling).
-    pub fn pf_values(&self, key: &str) -> Result<Vec<f64>, StoreError> {
-        let Some(t) = open_optional(&self.txn, tables::GRASPS)? else { return Ok(Vec::new()) };
-        let Some(v) = t.get(key)? else { return Ok(Vec::new()) };
-        let set: &v1::ArchivedGraspSetRecord =
-            records::access(v.value()).map_err(|e| StoreError::corrupt("grasps", key, e))?;
-        Ok(set
-            .quality
-            .as_ref()
-            .map_or_else(Vec::new, |q| q.labels.iter().map(|l| l.pf.to_native()).collect()))
-    }
-
     /// Bytes each table takes in the file (its stored entries, the tree pages above them and
     /// their unused room), in `tables::ALL` order; a table not created yet takes 0.
     pub fn table_bytes(&self) -> Result<Vec<(&'static str, u64)>, StoreError> {
@@ -576,53 +564,57 @@ impl ReadTx {
     /// The stages an object has, its grasp count and its best P_F, read in place (`ls` asks
     /// this for every object, so no grasp is copied).
     pub fn summary(&self, key: &str) -> Result<ObjectSummary, StoreError> {
-        let mut out = ObjectSummary { stages: self.stages(key)?, grasps: None, best_pf: None };
-        if let Some(t) = open_optional(&self.txn, tables::GRASPS)?
-            && let Some(v) = t.get(key)?
-        {
-            let set: &v1::ArchivedGraspSetRecord =
-                records::access(v.value()).map_err(|e| StoreError::corrupt("grasps", key, e))?;
-            out.grasps = Some(set.grasps.len());
-            if let Some(q) = set.quality.as_ref() {
-                out.best_pf = q.labels.iter().map(|l| l.pf.to_native()).reduce(f64::max);
-            }
-        }
-        Ok(out)
+        Ok(self.summarize(key, false)?.0)
+    }
+
+    /// [`ReadTx::summary`] and the P_F of every labelled grasp (`stats`), from one read of the
+    /// grasp set.
+    pub fn summary_with_pf(&self, key: &str) -> Result<(ObjectSummary, Vec<f64>), StoreError> {
+        self.summarize(key, true)
     }
 
     /// The stages this object has completed, in pipeline order.
     pub fn stages(&self, key: &str) -> Result<Vec<&'static str>, StoreError> {
-        let mut out = Vec::new();
+        Ok(self.summarize(key, false)?.0.stages)
+    }
+
+    fn summarize(&self, key: &str, keep_pf: bool) -> Result<(ObjectSummary, Vec<f64>), StoreError> {
+        let mut out = ObjectSummary { stages: Vec::new(), grasps: None, best_pf: None };
+        let mut pf = Vec::new();
         if self.txn.open_table(tables::MESHES)?.get(key)?.is_some() {
-            out.push("mesh");
+            out.stages.push("mesh");
         }
         if self.sdfs()?.has(key)? {
-            out.push("sdf");
+            out.stages.push("sdf");
         }
-        // Validated in place: listing stages needs only whether the labels are there, not a
-        // copy of every grasp (`ls` asks this for every object).
+        // Validated in place: no grasp is copied.
         if let Some(t) = open_optional(&self.txn, tables::GRASPS)?
             && let Some(v) = t.get(key)?
         {
             let set: &v1::ArchivedGraspSetRecord =
                 records::access(v.value()).map_err(|e| StoreError::corrupt("grasps", key, e))?;
-            out.push("grasps");
-            if set.quality.is_some() {
-                out.push("quality");
+            out.stages.push("grasps");
+            out.grasps = Some(set.grasps.len());
+            if let Some(q) = set.quality.as_ref() {
+                out.stages.push("quality");
+                out.best_pf = q.labels.iter().map(|l| l.pf.to_native()).reduce(f64::max);
+                if keep_pf {
+                    pf.extend(q.labels.iter().map(|l| l.pf.to_native()));
+                }
             }
         }
         if open_optional(&self.txn, tables::FEATURES)?
             .is_some_and(|t| t.get(key).ok().flatten().is_some())
         {
-            out.push("features");
+            out.stages.push("features");
         }
         if let Some(e) = self.embedding(key)? {
-            out.push("embedding");
+            out.stages.push("embedding");
             if e.pca_id.is_some() {
-                out.push("index");
+                out.stages.push("index");
             }
         }
-        Ok(out)
+        Ok((out, pf))
     }
 
     /// One object's grasp set, validated and copied out.

@@ -985,25 +985,15 @@ pub(crate) mod tests {
     #[test]
     fn the_chosen_view_looks_into_an_open_box() {
         // A unit box without its top (+z) face: the most surface shows from above.
-        let v: Vec<[f64; 3]> = (0..8)
-            .map(|i| [(i & 1) as f64, ((i >> 1) & 1) as f64, ((i >> 2) & 1) as f64])
+        let closed = crate::sdf::testmesh::subdivided_box([0.0; 3], [1.0; 3], 1);
+        let open: Vec<[u32; 3]> = closed
+            .faces
+            .iter()
+            .copied()
+            .filter(|f| !f.iter().all(|&i| closed.vertices[i as usize].z == 1.0))
             .collect();
-        let faces = vec![
-            [0, 2, 1],
-            [1, 2, 3], // bottom
-            [0, 1, 4],
-            [1, 5, 4],
-            [2, 6, 3],
-            [3, 6, 7], // y sides
-            [0, 4, 2],
-            [2, 4, 6],
-            [1, 3, 5],
-            [3, 7, 5], // x sides
-        ];
-        let mesh = crate::mesh::TriMesh::new(
-            v.iter().map(|&p| crate::math::Point3::from(p)).collect(),
-            faces,
-        );
+        assert_eq!(open.len(), 10);
+        let mesh = crate::mesh::TriMesh::new(closed.vertices.clone(), open);
         let bvh = RayBvh::new(&mesh);
         let (_, el) = best_view(&bvh, ([0.0; 3], [1.0; 3]), &[], &PictureOptions::default());
         assert!(el >= 50.0, "elevation {el}");

@@ -479,7 +479,7 @@ fn find_newline(bytes: &[u8]) -> Option<usize> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use std::path::PathBuf;
 
@@ -625,7 +625,7 @@ mod tests {
     }
 
     /// The cube as OBJ quads, 1-based.
-    pub(super) const CUBE_OBJ: &str = "\
+    pub(crate) const CUBE_OBJ: &str = "\
 # unit cube
 v 0 0 0
 v 1 0 0
