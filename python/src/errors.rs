@@ -8,6 +8,7 @@ use dexnet::export::source::SourceError;
 use dexnet::pipeline::meshfile::MeshFileError;
 use dexnet::pipeline::plan::PlanSetupError;
 use dexnet::pipeline::similar::{EmbedFileError, QueryError};
+use dexnet::pipeline::snapshot::SnapshotError;
 use dexnet::store::StoreError;
 use pyo3::exceptions::{PyFileNotFoundError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
@@ -190,6 +191,21 @@ into_failure!(SourceError, |e| match e {
     SourceError::NoGrids(_) => Kind::MissingStage,
     _ => Kind::Other,
 });
+
+into_failure!(SnapshotError, |e| match e {
+    SnapshotError::Store(s) => store_kind(s),
+    SnapshotError::Source(SourceError::Store(s)) => store_kind(s),
+    SnapshotError::Source(SourceError::NoRelease(_)) => Kind::NoRelease,
+    SnapshotError::Source(SourceError::NoGrids(_)) | SnapshotError::Missing(_) =>
+        Kind::MissingStage,
+    _ => Kind::Other,
+});
+
+impl IntoFailure for Failure {
+    fn into_failure(self) -> Failure {
+        self
+    }
+}
 
 /// `result.map_err(IntoFailure::into_failure)`, shorter.
 pub trait OrFail<T> {

@@ -10,64 +10,14 @@ use dexnet::pipeline::plan::{self, PlanRequest, Target};
 use dexnet::pipeline::similar::{self, Query};
 use dexnet::planner::Policy;
 use dexnet::planner::kernel::Bandwidths;
-use serde_json::{Value, json};
+use serde_json::Value;
 
 use crate::errors::{Failure, Kind, OrFail};
-use crate::reads::State;
-
-fn vec3(v: &[f64; 3]) -> Value {
-    json!([v[0], v[1], v[2]])
-}
+use dexnet::pipeline::snapshot::Snapshot as State;
 
 /// `dexnet show KEY --json`, less the ranked grasp list (`grasps` gives every grasp).
 pub fn info(s: &State, key: &str) -> Result<Value, Failure> {
-    let row = s.row(key)?;
-    let o = &row.record;
-    let st = &o.stats;
-    let sdf = if row.stages.contains(&"sdf") {
-        let g = s.sdf(key)?;
-        Some(json!({
-            "dim": g.dim,
-            "padding": g.padding,
-            "voxel_size": g.voxel_size,
-            "origin": g.origin.to_vec(),
-        }))
-    } else {
-        None
-    };
-    let set = s.grasp_set(key)?;
-    Ok(json!({
-        "key": o.key,
-        "dataset": o.dataset,
-        "category": o.category,
-        "split": o.split,
-        "scanned": o.scanned,
-        "source": o.source_path,
-        "format": o.source_format,
-        "content_hash": o.content_hash.iter().map(|b| format!("{b:02x}")).collect::<String>(),
-        "generation": o.generation,
-        "vertices": st.vertices,
-        "faces": st.faces,
-        "watertight": st.watertight,
-        "stages": row.stages,
-        "bbox": {"min": vec3(&st.bbox_min), "max": vec3(&st.bbox_max)},
-        "area": st.area,
-        "volume": st.volume,
-        "scale": o.scale,
-        "obj_from_file": o.obj_from_file.chunks(4).map(|r| r.to_vec()).collect::<Vec<_>>(),
-        "sdf": sdf,
-        "num_grasps": set.as_ref().map_or(0, |s| s.grasps.len()),
-        "grasp_shortfall": set.as_ref().and_then(|s| s.shortfall.clone()),
-        "best_pf": row.best_pf,
-        "preprocessing": {
-            "source_vertices": st.source_vertices,
-            "source_faces": st.source_faces,
-            "degenerate_faces": st.degenerate_faces,
-            "merged_vertices": st.merged_vertices,
-            "unreferenced_vertices": st.unreferenced_vertices,
-            "flipped_orientation": st.flipped_orientation,
-        },
-    }))
+    s.document(key).or_fail()
 }
 
 /// Exactly one of a key and a mesh file.
@@ -95,19 +45,14 @@ pub fn similar(
     if k == 0 {
         return Err(Failure::new(Kind::Value, "-k must be at least 1"));
     }
-    s.live_only("similar")?;
+    s.live_only("similar").or_fail()?;
     let query = match one_target(key, mesh)? {
         (Some(key), _) => Query::Key(key),
         (_, Some(path)) => Query::File { path, scanned },
         _ => return Err(Failure::new(Kind::Value, "no query")),
     };
     let res = similar::similar(s.read_tx(), &s.shown, query, k).or_fail()?;
-    let rows: Vec<_> = res
-        .neighbors
-        .iter()
-        .map(|n| json!({"key": n.key, "category": n.category, "distance": n.distance}))
-        .collect();
-    Ok(json!({"query": res.query, "neighbors": rows}))
+    Ok(res.document())
 }
 
 /// `plan`'s settings as Python passes them.
@@ -137,7 +82,7 @@ pub fn plan(
     if a.iterations == 0 {
         return Err(Failure::new(Kind::Value, "--iterations must be at least 1"));
     }
-    s.live_only("plan")?;
+    s.live_only("plan").or_fail()?;
     let target = match one_target(key, mesh)? {
         (Some(key), _) => Target::Key(key),
         (_, Some(path)) => Target::File { path, scanned },

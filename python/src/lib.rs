@@ -10,7 +10,6 @@
 
 mod errors;
 mod jobs;
-mod reads;
 
 use std::panic::AssertUnwindSafe;
 use std::path::PathBuf;
@@ -22,8 +21,8 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
-use errors::{Failure, Kind};
-use reads::{GraspCols, State};
+use dexnet::pipeline::snapshot::{GraspCols, ObjectRow, Snapshot as State};
+use errors::{Failure, IntoFailure, Kind};
 
 /// `shape`-shaped numpy array owning `v` (no copy: numpy keeps the Rust buffer).
 fn array<'py, T: Element>(
@@ -81,10 +80,10 @@ pub struct Snapshot {
 impl Snapshot {
     /// Runs `f` on the open state with the interpreter detached, turning a panic into the
     /// store's "damaged" error.
-    fn run<T: Send>(
+    fn run<T: Send, E: IntoFailure>(
         &self,
         py: Python<'_>,
-        f: impl FnOnce(&State) -> Result<T, Failure> + Send,
+        f: impl FnOnce(&State) -> Result<T, E> + Send,
     ) -> PyResult<T> {
         let path = self.path.clone();
         let out = py.detach(|| {
@@ -98,7 +97,7 @@ impl Snapshot {
                 ));
             };
             match std::panic::catch_unwind(AssertUnwindSafe(|| f(state))) {
-                Ok(r) => r,
+                Ok(r) => r.map_err(IntoFailure::into_failure),
                 Err(panic) => Err(damaged(&path, &*panic)),
             }
         });
@@ -148,7 +147,7 @@ fn grasp_dict<'py>(
     Ok(d)
 }
 
-fn row_dict<'py>(py: Python<'py>, row: reads::ObjectRow) -> PyResult<Bound<'py, PyDict>> {
+fn row_dict<'py>(py: Python<'py>, row: ObjectRow) -> PyResult<Bound<'py, PyDict>> {
     let o = &row.record;
     let d = PyDict::new(py);
     d.set_item("key", &o.key)?;
@@ -175,9 +174,9 @@ impl Snapshot {
         let shown = path.display().to_string();
         let opened = py.detach(|| {
             match std::panic::catch_unwind(AssertUnwindSafe(|| {
-                let st = State::open(&path, &shown, release.as_deref())?;
-                let generation =
-                    st.read_tx().meta().map_err(errors::IntoFailure::into_failure)?.generation;
+                let st = State::open(&path, &shown, release.as_deref())
+                    .map_err(IntoFailure::into_failure)?;
+                let generation = st.read_tx().meta().map_err(IntoFailure::into_failure)?.generation;
                 Ok((st, generation))
             })) {
                 Ok(r) => r,
@@ -220,7 +219,7 @@ impl Snapshot {
 
     /// The `meta` table: schema_version, generation, tool_version, created_by.
     fn meta<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let m = self.run(py, |s| s.read_tx().meta().map_err(errors::IntoFailure::into_failure))?;
+        let m = self.run(py, |s| s.read_tx().meta().map_err(IntoFailure::into_failure))?;
         let d = PyDict::new(py);
         d.set_item("schema_version", m.schema_version)?;
         d.set_item("generation", m.generation)?;

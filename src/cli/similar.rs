@@ -5,7 +5,6 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::bail;
-use serde_json::json;
 
 use crate::pipeline::similar::{self, Query};
 use crate::store::{Access, Store};
@@ -42,12 +41,7 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     };
     let res = similar::similar(&r, &db.display().to_string(), query, args.k)?;
     if args.json {
-        let rows: Vec<_> = res
-            .neighbors
-            .iter()
-            .map(|n| json!({"key": n.key, "category": n.category, "distance": n.distance}))
-            .collect();
-        super::output::json(&json!({"query": res.query, "neighbors": rows}))?;
+        super::output::json(&res.document())?;
     } else {
         let mut t = format!(
             "nearest to {} (distance: Euclidean, between 100-d shape embeddings of rendered depth views; 0 is the same shape, smaller is more alike)\n{:>4}  {:<40} {:<16} {}\n",

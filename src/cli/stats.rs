@@ -4,8 +4,6 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use serde_json::json;
-
 use crate::pipeline::stats::{self, Quartiles};
 use crate::store::{Access, Store};
 
@@ -38,21 +36,7 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     let s = stats::stats(&store.read()?, args.exact)?;
     let file_bytes = std::fs::metadata(db).map(|m| m.len()).unwrap_or(0);
     if args.json {
-        let mut doc = serde_json::to_value(&s)?;
-        doc["stages"] = json!(
-            s.stages
-                .iter()
-                .map(|(k, v)| (k.to_string(), json!(v)))
-                .collect::<serde_json::Map<_, _>>()
-        );
-        doc["tables"] = json!(
-            s.tables
-                .iter()
-                .map(|(k, v)| (k.to_string(), json!(v)))
-                .collect::<serde_json::Map<_, _>>()
-        );
-        doc["file_bytes"] = json!(file_bytes);
-        super::output::json(&doc)?;
+        super::output::json(&s.document(file_bytes))?;
         return Ok(0);
     }
     let mut t = String::new();

@@ -16,6 +16,7 @@ pub mod remove;
 pub mod shard;
 pub mod shard_status;
 pub mod similar;
+pub mod snapshot;
 pub mod stage;
 pub mod stages;
 pub mod stats;

@@ -341,9 +341,26 @@ pub struct PlanResult {
     pub bandwidths: Bandwidths,
     /// Wall time of the bandit itself.
     pub seconds: f64,
+    /// The convergence curve: the arm the planner would choose (best 75% lower confidence
+    /// bound) at up to [`CURVE_POINTS`] evenly spaced iterations, the last included.
+    pub curve: Vec<CurvePoint>,
     /// `p_obj = obj_from_file * p_file`: the canonical frame the grasps are in, from the frame
     /// of the mesh file the object came from (the stored object's, or `--mesh`'s).
     pub obj_from_file: Option<crate::math::Matrix4>,
+}
+
+/// Most points of a plan's convergence curve.
+pub const CURVE_POINTS: usize = 200;
+
+/// One point of a plan's convergence curve.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CurvePoint {
+    /// Iterations done (1-based).
+    pub iteration: usize,
+    /// The arm chosen then, and its posterior 75% lower confidence bound and mean.
+    pub arm: usize,
+    pub lcb: f64,
+    pub mean: f64,
 }
 
 /// A grasp in the frame of the mesh file: centre, unit closing axis and jaw width in the
@@ -507,12 +524,20 @@ pub fn plan(
     let model = Arc::new(model);
     let (choices, samples) = run_rngs(req.seed, &hash, &format!("plan/{}", req.policy.name()));
     let start = std::time::Instant::now();
+    let every = req.iterations.div_ceil(CURVE_POINTS).max(1);
+    let mut curve = Vec::new();
+    let mut record = |t: usize, p: &mut crate::planner::Planner<ChaCha8Rng>| {
+        if (t + 1) % every == 0 || t + 1 == req.iterations {
+            let b = p.best();
+            curve.push(CurvePoint { iteration: t + 1, arm: b.arm, lcb: b.lcb, mean: b.mean });
+        }
+    };
     let ranked = match &fresh {
         Some(f) => {
             let params = robust_params(None, f.torque, Gripper::default());
             let view = f.grid.view();
             let mut reward = ClosureReward::new(&view, &object.grasps, params, samples);
-            run_plan(req.policy, model, choices, &mut reward, req.iterations, |_, _| {})
+            run_plan(req.policy, model, choices, &mut reward, req.iterations, &mut record)
         }
         None => {
             let sdfs = r.sdfs()?;
@@ -530,11 +555,12 @@ pub fn plan(
             );
             let params = robust_params(object.quality.as_ref(), torque, Gripper::default());
             let mut reward = ClosureReward::new(&view, &object.grasps, params, samples);
-            run_plan(req.policy, model, choices, &mut reward, req.iterations, |_, _| {})
+            run_plan(req.policy, model, choices, &mut reward, req.iterations, &mut record)
         }
     };
     let seconds = start.elapsed().as_secs_f64();
     Ok(PlanResult {
+        curve,
         stored_pf: object.pf(),
         object: name,
         policy: req.policy,
@@ -586,5 +612,12 @@ pub fn document(res: &PlanResult, top: usize) -> serde_json::Value {
         "bandwidths": {"grasp": b.grasp, "gradient": b.gradient, "shape": b.shape},
         "seconds": res.seconds,
         "grasps": rows,
+        "curve": res.curve.iter().map(|c| json!({
+            "iteration": c.iteration,
+            "id": res.candidates[c.arm].id,
+            "lcb": c.lcb,
+            "mean": c.mean,
+            "stored_pf": res.stored_pf.as_ref().map(|p| p[c.arm]),
+        })).collect::<Vec<_>>(),
     })
 }

@@ -192,6 +192,19 @@ pub struct SimilarResult {
     pub neighbors: Vec<Neighbor>,
 }
 
+impl SimilarResult {
+    /// The `similar --json` document: what the command line prints, the Python package returns
+    /// and the viewer's `/api/similar` answers.
+    pub fn document(&self) -> serde_json::Value {
+        let rows: Vec<_> = self
+            .neighbors
+            .iter()
+            .map(|n| serde_json::json!({"key": n.key, "category": n.category, "distance": n.distance}))
+            .collect();
+        serde_json::json!({"query": self.query, "neighbors": rows})
+    }
+}
+
 /// The `k` nearest stored objects to a stored object (never itself) or to a mesh file, in one
 /// snapshot; the database is only read.
 pub fn similar(

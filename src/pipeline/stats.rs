@@ -73,6 +73,28 @@ const RECORD_TABLES: [(&str, &str); 6] = [
     ("embeddings", "embedding"),
 ];
 
+impl Stats {
+    /// The `stats --json` document (the viewer's `/api/stats` too), with the file's size.
+    pub fn document(&self, file_bytes: u64) -> serde_json::Value {
+        use serde_json::json;
+        let mut doc = serde_json::to_value(self).unwrap_or_else(|_| json!({}));
+        doc["stages"] = json!(
+            self.stages
+                .iter()
+                .map(|(k, v)| (k.to_string(), json!(v)))
+                .collect::<serde_json::Map<_, _>>()
+        );
+        doc["tables"] = json!(
+            self.tables
+                .iter()
+                .map(|(k, v)| (k.to_string(), json!(v)))
+                .collect::<serde_json::Map<_, _>>()
+        );
+        doc["file_bytes"] = json!(file_bytes);
+        doc
+    }
+}
+
 pub fn stats(r: &ReadTx, exact: bool) -> Result<Stats, StoreError> {
     let meta = r.meta()?;
     let objects = r.objects()?;

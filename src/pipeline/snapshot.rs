@@ -1,18 +1,31 @@
-//! What the package reads from one snapshot, as plain Rust columns ready to become numpy arrays
-//! without another copy. Nothing here touches Python, so the reads run with the interpreter
-//! detached. A snapshot is the live dataset or one named release (whose frozen blobs hold the
-//! objects, meshes, grasps and, when frozen with them, grids).
+//! What a front end reads from one snapshot, as plain Rust columns: the Python package turns
+//! them into numpy arrays without another copy, the web viewer (`serve`) into typed-array
+//! payloads. A snapshot is one read transaction over the live dataset or one named release
+//! (whose frozen blobs hold the objects, meshes, grasps and, when frozen with them, grids).
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-use dexnet::export::source::SourceError;
-use dexnet::keys::glob_match;
-use dexnet::mesh::TriMesh;
-use dexnet::records::{self, v1, v2};
-use dexnet::store::{Access, MAX_MESH_BYTES, ReadTx, SdfBytes, Store, StoreError};
+use std::sync::Arc;
 
-use crate::errors::{Failure, IntoFailure, Kind, OrFail};
+use crate::export::source::SourceError;
+use crate::keys::glob_match;
+use crate::mesh::TriMesh;
+use crate::records::{self, v1, v2};
+use crate::store::{Access, MAX_MESH_BYTES, ReadTx, SdfBytes, Store, StoreError};
+
+/// Why a snapshot read failed.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum SnapshotError {
+    #[error(transparent)]
+    Store(#[from] StoreError),
+    #[error(transparent)]
+    Source(#[from] SourceError),
+    /// The data is not built yet, or the release does not freeze it.
+    #[error("{0}")]
+    Missing(String),
+}
 
 /// A named release and where each of its objects sits in it.
 struct Release {
@@ -21,13 +34,13 @@ struct Release {
 }
 
 /// One open read transaction (and the file handle under it).
-pub struct State {
+pub struct Snapshot {
     /// The path as the caller gave it, for messages (the command line's `--db` as typed).
     pub shown: String,
     r: ReadTx,
     release: Option<Release>,
     // Dropped after the transaction (fields drop in declaration order).
-    _store: Store,
+    _store: Arc<Store>,
 }
 
 /// One object's row of `objects()`.
@@ -90,30 +103,40 @@ pub struct Features {
     pub valid: Vec<bool>,
 }
 
-fn missing(msg: String) -> Failure {
-    Failure::new(Kind::MissingStage, msg)
+fn missing(msg: String) -> SnapshotError {
+    SnapshotError::Missing(msg)
 }
 
-impl State {
+impl Snapshot {
     /// Opens `path` read-only and begins one read transaction; with `release`, reads that
     /// release's frozen contents instead of the live dataset.
-    pub fn open(path: &Path, shown: &str, release: Option<&str>) -> Result<State, Failure> {
-        let store = Store::open(path, Access::Read).or_fail()?;
-        let r = store.read().or_fail()?;
+    pub fn open(
+        path: &Path,
+        shown: &str,
+        release: Option<&str>,
+    ) -> Result<Snapshot, SnapshotError> {
+        Self::begin(Arc::new(Store::open(path, Access::Read)?), shown, release)
+    }
+
+    /// Begins one read transaction on an open store (shared by concurrent readers, as the web
+    /// viewer's requests share one).
+    pub fn begin(
+        store: Arc<Store>,
+        shown: &str,
+        release: Option<&str>,
+    ) -> Result<Snapshot, SnapshotError> {
+        let r = store.read()?;
         let release = match release {
             None => None,
             Some(name) => {
-                let record = r
-                    .release(name)
-                    .or_fail()?
-                    .ok_or_else(|| SourceError::NoRelease(name.to_string()))
-                    .or_fail()?;
+                let record =
+                    r.release(name)?.ok_or_else(|| SourceError::NoRelease(name.to_string()))?;
                 let index =
                     record.objects.iter().enumerate().map(|(i, e)| (e.key.clone(), i)).collect();
                 Some(Release { record, index })
             }
         };
-        Ok(State { shown: shown.to_string(), r, release, _store: store })
+        Ok(Snapshot { shown: shown.to_string(), r, release, _store: store })
     }
 
     pub fn read_tx(&self) -> &ReadTx {
@@ -129,23 +152,20 @@ impl State {
     }
 
     /// The error for a key this snapshot lacks, with the store's "did you mean".
-    fn no_object(&self, key: &str) -> Failure {
+    fn no_object(&self, key: &str) -> SnapshotError {
         match &self.release {
             None => match self.r.no_object(key) {
-                Ok(e) | Err(e) => e.into_failure(),
+                Ok(e) | Err(e) => e.into(),
             },
             Some(rel) => {
-                let hint = dexnet::keys::suggestion(
-                    key,
-                    rel.record.objects.iter().map(|e| e.key.as_str()),
-                );
-                StoreError::NoObject { key: key.to_string(), path: self.path_buf(), hint }
-                    .into_failure()
+                let hint =
+                    crate::keys::suggestion(key, rel.record.objects.iter().map(|e| e.key.as_str()));
+                StoreError::NoObject { key: key.to_string(), path: self.path_buf(), hint }.into()
             }
         }
     }
 
-    fn entry(&self, key: &str) -> Result<Option<&v1::ReleaseEntry>, Failure> {
+    fn entry(&self, key: &str) -> Result<Option<&v1::ReleaseEntry>, SnapshotError> {
         match &self.release {
             None => Ok(None),
             Some(rel) => match rel.index.get(key) {
@@ -156,53 +176,50 @@ impl State {
     }
 
     /// What a release does not freeze.
-    fn not_frozen(&self, what: &str) -> Failure {
+    fn not_frozen(&self, what: &str) -> SnapshotError {
         missing(format!(
             "release {} freezes objects, meshes, grasps and grids, not {what}; read the live dataset for it",
             self.release_name().unwrap_or_default()
         ))
     }
 
-    fn blob(&self, hash: &[u8; 32]) -> Result<Vec<u8>, Failure> {
-        self.r.blob(hash).or_fail()
+    fn blob(&self, hash: &[u8; 32]) -> Result<Vec<u8>, SnapshotError> {
+        Ok(self.r.blob(hash)?)
     }
 
     /// Every key, in order, optionally those matching a glob.
-    pub fn keys(&self, pattern: Option<&str>) -> Result<Vec<String>, Failure> {
+    pub fn keys(&self, pattern: Option<&str>) -> Result<Vec<String>, SnapshotError> {
         let keep = |k: &str| pattern.is_none_or(|p| glob_match(p, k));
         Ok(match &self.release {
             Some(rel) => {
                 rel.record.objects.iter().filter(|e| keep(&e.key)).map(|e| e.key.clone()).collect()
             }
-            None => {
-                self.r.objects().or_fail()?.into_iter().map(|o| o.key).filter(|k| keep(k)).collect()
-            }
+            None => self.r.objects()?.into_iter().map(|o| o.key).filter(|k| keep(k)).collect(),
         })
     }
 
     /// Whether this snapshot has an object `key`.
-    pub fn contains(&self, key: &str) -> Result<bool, Failure> {
+    pub fn contains(&self, key: &str) -> Result<bool, SnapshotError> {
         Ok(match &self.release {
             Some(rel) => rel.index.contains_key(key),
-            None => self.r.object(key).or_fail()?.is_some(),
+            None => self.r.object(key)?.is_some(),
         })
     }
 
     /// The object record of `key`.
-    pub fn record(&self, key: &str) -> Result<v1::ObjectRecord, Failure> {
+    pub fn record(&self, key: &str) -> Result<v1::ObjectRecord, SnapshotError> {
         match self.entry(key)? {
             Some(e) => {
                 let bytes = self.blob(&e.object)?;
-                let rec: v1::ObjectRecord = records::from_bytes(&bytes)
-                    .map_err(|err| StoreError::Corrupt {
+                let rec: v1::ObjectRecord =
+                    records::from_bytes(&bytes).map_err(|err| StoreError::Corrupt {
                         table: "blobs",
                         key: key.to_string(),
                         reason: err.to_string(),
-                    })
-                    .or_fail()?;
+                    })?;
                 Ok(rec)
             }
-            None => match self.r.object(key).or_fail()? {
+            None => match self.r.object(key)? {
                 Some(o) => Ok(o),
                 None => Err(self.no_object(key)),
             },
@@ -210,7 +227,7 @@ impl State {
     }
 
     /// `objects()`: each object's record and summary.
-    pub fn objects(&self, pattern: Option<&str>) -> Result<Vec<ObjectRow>, Failure> {
+    pub fn objects(&self, pattern: Option<&str>) -> Result<Vec<ObjectRow>, SnapshotError> {
         let mut out = Vec::new();
         for key in self.keys(pattern)? {
             out.push(self.row(&key)?);
@@ -219,11 +236,11 @@ impl State {
     }
 
     /// One object's record and summary.
-    pub fn row(&self, key: &str) -> Result<ObjectRow, Failure> {
+    pub fn row(&self, key: &str) -> Result<ObjectRow, SnapshotError> {
         let record = self.record(key)?;
         match self.entry(key)? {
             None => {
-                let s = self.r.summary(key).or_fail()?;
+                let s = self.r.summary(key)?;
                 Ok(ObjectRow { record, stages: s.stages, grasps: s.grasps, best_pf: s.best_pf })
             }
             Some(e) => {
@@ -246,7 +263,7 @@ impl State {
     }
 
     /// The preprocessed mesh.
-    pub fn mesh(&self, key: &str) -> Result<TriMesh, Failure> {
+    pub fn mesh(&self, key: &str) -> Result<TriMesh, SnapshotError> {
         match self.entry(key)? {
             Some(e) => {
                 let bytes = self.blob(&e.mesh)?;
@@ -257,9 +274,9 @@ impl State {
                         key: key.to_string(),
                         reason: err.to_string(),
                     })
-                    .or_fail()
+                    .map_err(SnapshotError::from)
             }
-            None => match self.r.mesh(key).or_fail()? {
+            None => match self.r.mesh(key)? {
                 Some(m) => Ok(m),
                 None => {
                     self.record(key)?;
@@ -270,32 +287,30 @@ impl State {
     }
 
     /// The signed distance grid.
-    pub fn sdf(&self, key: &str) -> Result<Grid, Failure> {
+    pub fn sdf(&self, key: &str) -> Result<Grid, SnapshotError> {
         let no_grid = || missing(format!("object {key} has no sdf yet: run `dexnet build`"));
         let (params, grid) = match self.entry(key)? {
             Some(e) => {
                 let rel = self.release.as_ref().map(|r| &r.record);
                 let Some(h) = &e.sdf else {
                     return Err(match rel {
-                        Some(r) if !r.with_sdf => {
-                            SourceError::NoGrids(r.name.clone()).into_failure()
-                        }
+                        Some(r) if !r.with_sdf => SourceError::NoGrids(r.name.clone()).into(),
                         _ => no_grid(),
                     });
                 };
                 let layout = rel.map_or(2, |r| r.sdf_layout);
                 let bytes = SdfBytes { layout, bytes: self.blob(h)? };
-                let (params, _, grid) = bytes.decode(key).or_fail()?;
+                let (params, _, grid) = bytes.decode(key)?;
                 (Some(params), grid)
             }
             None => {
-                let sdfs = self.r.sdfs().or_fail()?;
-                let Some(g) = sdfs.get(key).or_fail()? else {
+                let sdfs = self.r.sdfs()?;
+                let Some(g) = sdfs.get(key)? else {
                     self.record(key)?;
                     return Err(no_grid());
                 };
-                let padding = g.record().or_fail()?.params.padding.to_native();
-                let grid = g.grid().or_fail()?;
+                let padding = g.record()?.params.padding.to_native();
+                let grid = g.grid()?;
                 return Ok(Grid {
                     dim: grid.dim as usize,
                     values: grid.values,
@@ -315,7 +330,7 @@ impl State {
     }
 
     /// The stored grasp set (`None`: no grasps yet).
-    pub fn grasp_set(&self, key: &str) -> Result<Option<v1::GraspSetRecord>, Failure> {
+    pub fn grasp_set(&self, key: &str) -> Result<Option<v1::GraspSetRecord>, SnapshotError> {
         match self.entry(key)? {
             Some(e) => match &e.grasps {
                 None => Ok(None),
@@ -328,10 +343,10 @@ impl State {
                             key: key.to_string(),
                             reason: err.to_string(),
                         })
-                        .or_fail()
+                        .map_err(SnapshotError::from)
                 }
             },
-            None => self.r.grasps(key).or_fail(),
+            None => Ok(self.r.grasps(key)?),
         }
     }
 
@@ -340,18 +355,18 @@ impl State {
         &self,
         key: &str,
         set: &v1::GraspSetRecord,
-    ) -> Result<Option<v2::ApproachSetRecord>, Failure> {
+    ) -> Result<Option<v2::ApproachSetRecord>, SnapshotError> {
         if self.release.is_some() {
             return Ok(None);
         }
-        Ok(self.r.approaches(key).or_fail()?.filter(|a| {
+        Ok(self.r.approaches(key)?.filter(|a| {
             a.approaches.len() == set.grasps.len()
                 && a.grasps_hash == v2::approach_grasps_hash(&set.grasps)
         }))
     }
 
     /// One object's grasps as columns.
-    pub fn grasps(&self, key: &str) -> Result<GraspCols, Failure> {
+    pub fn grasps(&self, key: &str) -> Result<GraspCols, SnapshotError> {
         let Some(set) = self.grasp_set(key)? else {
             self.record(key)?;
             return Err(missing(format!("object {key} has no grasps yet: run `dexnet build`")));
@@ -365,7 +380,10 @@ impl State {
     /// All grasps of the objects matching `pattern`, concatenated in key order, with each
     /// grasp's row in the returned key list. Objects without grasps are listed and contribute
     /// none.
-    pub fn all_grasps(&self, pattern: Option<&str>) -> Result<(Vec<String>, GraspCols), Failure> {
+    pub fn all_grasps(
+        &self,
+        pattern: Option<&str>,
+    ) -> Result<(Vec<String>, GraspCols), SnapshotError> {
         let keys = self.keys(pattern)?;
         let mut cols = GraspCols::default();
         for (i, key) in keys.iter().enumerate() {
@@ -378,11 +396,11 @@ impl State {
     }
 
     /// The depthmap-gradient features of every grasp.
-    pub fn features(&self, key: &str) -> Result<Features, Failure> {
+    pub fn features(&self, key: &str) -> Result<Features, SnapshotError> {
         if self.entry(key)?.is_some() {
             return Err(self.not_frozen("features"));
         }
-        let Some(f) = self.r.features(key).or_fail()? else {
+        let Some(f) = self.r.features(key)? else {
             self.record(key)?;
             return Err(missing(format!("object {key} has no features yet: run `dexnet build`")));
         };
@@ -390,12 +408,12 @@ impl State {
     }
 
     /// The shape embedding (`pooled`: the CNN's pooled features before the PCA instead).
-    pub fn embedding(&self, key: &str, pooled: bool) -> Result<Vec<f32>, Failure> {
+    pub fn embedding(&self, key: &str, pooled: bool) -> Result<Vec<f32>, SnapshotError> {
         if self.entry(key)?.is_some() {
             return Err(self.not_frozen("embeddings"));
         }
         let none = || missing(format!("object {key} has no embedding yet: run `dexnet build`"));
-        let Some(e) = self.r.embedding(key).or_fail()? else {
+        let Some(e) = self.r.embedding(key)? else {
             self.record(key)?;
             return Err(none());
         };
@@ -407,7 +425,7 @@ impl State {
     }
 
     /// Refuses jobs that read live-only data (the similarity index, features) on a release.
-    pub fn live_only(&self, what: &str) -> Result<(), Failure> {
+    pub fn live_only(&self, what: &str) -> Result<(), SnapshotError> {
         match self.release {
             Some(_) => Err(missing(format!(
                 "{what} reads the live dataset's index and features, which release {} does not freeze; open the database without a release",
@@ -464,9 +482,9 @@ impl GraspCols {
                     cols.free.push(a.free);
                     cols.best.push(a.best.map_or(-1, i64::from));
                     let dir = a.best.map(|b| {
-                        let c = dexnet::math::Vector3::from(g.center);
-                        let x = dexnet::math::Vector3::from(g.axis);
-                        dexnet::gripper::approach::approach_at(&c, &x, b, ap.params.angles)
+                        let c = crate::math::Vector3::from(g.center);
+                        let x = crate::math::Vector3::from(g.axis);
+                        crate::gripper::approach::approach_at(&c, &x, b, ap.params.angles)
                     });
                     match dir {
                         Some(d) => cols.direction.extend_from_slice(&[d.x, d.y, d.z]),
@@ -501,5 +519,62 @@ impl ApproachCols {
         self.clearance.extend(std::iter::repeat_n(f32::NAN, n));
         self.fits.extend(std::iter::repeat_n(false, n));
         self.hand_pf.extend(std::iter::repeat_n(f64::NAN, n));
+    }
+}
+
+impl Snapshot {
+    /// One object's document: `dexnet show KEY --json` less the ranked grasp list (the grasp
+    /// columns give every grasp), as the Python package's `info` and the viewer's
+    /// `/api/object` return it.
+    pub fn document(&self, key: &str) -> Result<serde_json::Value, SnapshotError> {
+        use serde_json::json;
+        let vec3 = |v: &[f64; 3]| json!([v[0], v[1], v[2]]);
+        let row = self.row(key)?;
+        let o = &row.record;
+        let st = &o.stats;
+        let sdf = if row.stages.contains(&"sdf") {
+            let g = self.sdf(key)?;
+            Some(json!({
+                "dim": g.dim,
+                "padding": g.padding,
+                "voxel_size": g.voxel_size,
+                "origin": g.origin.to_vec(),
+            }))
+        } else {
+            None
+        };
+        let set = self.grasp_set(key)?;
+        Ok(json!({
+            "key": o.key,
+            "dataset": o.dataset,
+            "category": o.category,
+            "split": o.split,
+            "scanned": o.scanned,
+            "source": o.source_path,
+            "format": o.source_format,
+            "content_hash": o.content_hash.iter().map(|b| format!("{b:02x}")).collect::<String>(),
+            "generation": o.generation,
+            "vertices": st.vertices,
+            "faces": st.faces,
+            "watertight": st.watertight,
+            "stages": row.stages,
+            "bbox": {"min": vec3(&st.bbox_min), "max": vec3(&st.bbox_max)},
+            "area": st.area,
+            "volume": st.volume,
+            "scale": o.scale,
+            "obj_from_file": o.obj_from_file.chunks(4).map(|r| r.to_vec()).collect::<Vec<_>>(),
+            "sdf": sdf,
+            "num_grasps": set.as_ref().map_or(0, |s| s.grasps.len()),
+            "grasp_shortfall": set.as_ref().and_then(|s| s.shortfall.clone()),
+            "best_pf": row.best_pf,
+            "preprocessing": {
+                "source_vertices": st.source_vertices,
+                "source_faces": st.source_faces,
+                "degenerate_faces": st.degenerate_faces,
+                "merged_vertices": st.merged_vertices,
+                "unreferenced_vertices": st.unreferenced_vertices,
+                "flipped_orientation": st.flipped_orientation,
+            },
+        }))
     }
 }
