@@ -18,5 +18,6 @@ pub mod planner;
 pub mod quality;
 pub mod records;
 pub mod sdf;
+pub mod serve;
 pub mod store;
 pub mod viz;

@@ -1,5 +1,6 @@
 //! The integration test binary: every file under `tests/` is a module of this one binary.
 
+mod browser;
 mod build;
 mod cluster;
 mod common;
@@ -14,6 +15,7 @@ mod plan;
 mod release;
 mod schema;
 mod sdf;
+mod serve;
 mod shard;
 mod similar;
 mod store;

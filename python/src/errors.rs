@@ -2,8 +2,6 @@
 //! derive from `KeyError` and `LookupError`); this module picks one per error and gives it the
 //! message the command line prints: the error and its causes joined with ": ", as `{:#}` does.
 
-use std::error::Error as StdError;
-
 use dexnet::export::source::SourceError;
 use dexnet::pipeline::meshfile::MeshFileError;
 use dexnet::pipeline::plan::PlanSetupError;
@@ -51,17 +49,7 @@ impl Kind {
     }
 }
 
-/// The command line's sentence for an error: it and its causes, joined with ": ".
-pub fn sentence(e: &(dyn StdError + 'static)) -> String {
-    let mut s = e.to_string();
-    let mut cause = e.source();
-    while let Some(c) = cause {
-        s.push_str(": ");
-        s.push_str(&c.to_string());
-        cause = c.source();
-    }
-    s
-}
+pub use dexnet::pipeline::sentence;
 
 /// A Python exception of `kind` with message `msg`.
 pub fn raise(kind: Kind, msg: String) -> PyErr {

@@ -18,6 +18,7 @@ mod release;
 mod render;
 mod rm;
 mod sdf;
+mod serve;
 mod shards;
 mod show;
 mod similar;
@@ -78,6 +79,8 @@ enum Command {
     Migrate(migrate::Args),
     /// Give the space freed by `rm` and rebuilds back to the disk (rewrites the file in place).
     Compact(compact::Args),
+    /// A read-only web viewer: objects, grasps, the hand, SDF slices, similar objects, plans.
+    Serve(serve::Args),
     /// Print a shell completion script (bash, zsh, fish, elvish, powershell).
     Completions(CompletionsArgs),
     /// Print the manual page (roff): `dexnet man > dexnet.1; man ./dexnet.1`.
@@ -208,6 +211,7 @@ fn dispatch(cli: &Cli) -> anyhow::Result<i32> {
         Command::Render(a) => render::run(&cli.db, a),
         Command::Migrate(a) => migrate::run(&cli.db, a),
         Command::Compact(a) => compact::run(&cli.db, a),
+        Command::Serve(a) => serve::run(&cli.db, a),
         Command::Completions(a) => {
             let mut out = Vec::new();
             clap_complete::generate(a.shell, &mut command(), "dexnet", &mut out);

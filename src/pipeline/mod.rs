@@ -38,6 +38,19 @@ pub trait Progress: Sync {
     }
 }
 
+/// An error and its causes joined with ": ", as the command line prints them (`{:#}`): the one
+/// sentence the Python package and the web viewer give too.
+pub fn sentence(e: &(dyn std::error::Error + 'static)) -> String {
+    let mut s = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        s.push_str(": ");
+        s.push_str(&c.to_string());
+        cause = c.source();
+    }
+    s
+}
+
 /// A [`Progress`] that ignores everything.
 pub struct Quiet;
 impl Progress for Quiet {}

@@ -527,7 +527,7 @@ pub fn plan(
     let every = req.iterations.div_ceil(CURVE_POINTS).max(1);
     let mut curve = Vec::new();
     let mut record = |t: usize, p: &mut crate::planner::Planner<ChaCha8Rng>| {
-        if (t + 1) % every == 0 || t + 1 == req.iterations {
+        if (t + 1).is_multiple_of(every) || t + 1 == req.iterations {
             let b = p.best();
             curve.push(CurvePoint { iteration: t + 1, arm: b.arm, lcb: b.lcb, mean: b.mean });
         }
