@@ -532,7 +532,28 @@ impl Snapshot {
         let row = self.row(key)?;
         let o = &row.record;
         let st = &o.stats;
-        let sdf = if row.stages.contains(&"sdf") {
+        let live_grid = match (row.stages.contains(&"sdf"), &self.release) {
+            (true, None) => {
+                // The record's header: no need to decode the grid for its shape.
+                let sdfs = self.r.sdfs()?;
+                match sdfs.get(key)? {
+                    Some(g) => {
+                        let rec = g.record()?;
+                        Some(json!({
+                            "dim": rec.params.dim.to_native(),
+                            "padding": rec.params.padding.to_native(),
+                            "voxel_size": rec.voxel_size.to_native(),
+                            "origin": rec.origin.iter().map(|c| c.to_native()).collect::<Vec<_>>(),
+                        }))
+                    }
+                    None => None,
+                }
+            }
+            _ => None,
+        };
+        let sdf = if live_grid.is_some() {
+            live_grid
+        } else if row.stages.contains(&"sdf") {
             let g = self.sdf(key)?;
             Some(json!({
                 "dim": g.dim,
