@@ -26,7 +26,7 @@ from typing import Any, Dict, Iterator, List, NamedTuple, Optional, Sequence, Tu
 import numpy as np
 
 from . import errors
-from ._native import SCHEMA_VERSION, VERSION
+from ._native import SCHEMA_VERSION, VERSION, onnxruntime_path, use_onnxruntime
 from ._native import Snapshot as _NativeSnapshot
 from .errors import (
     BusyError,
@@ -37,6 +37,34 @@ from .errors import (
     NoReleaseError,
     SchemaError,
 )
+
+
+
+def _hand_over_onnxruntime() -> None:
+    """Points the embedding code (``similar`` and ``plan`` on a mesh file) at the ONNX Runtime
+    library of the installed ``onnxruntime`` package, found without importing it."""
+    import glob
+    import importlib.util
+
+    try:
+        spec = importlib.util.find_spec("onnxruntime")
+    except (ImportError, ValueError):
+        return
+    if spec is None or not spec.submodule_search_locations:
+        return
+    for folder in spec.submodule_search_locations:
+        libs = sorted(
+            p
+            for pattern in ("libonnxruntime.so*", "libonnxruntime*.dylib", "onnxruntime.dll")
+            for p in glob.glob(os.path.join(folder, "capi", pattern))
+            if "providers" not in os.path.basename(p)
+        )
+        if libs:
+            use_onnxruntime(libs[0])
+            return
+
+
+_hand_over_onnxruntime()
 
 __version__ = VERSION
 __all__ = [

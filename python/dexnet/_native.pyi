@@ -8,6 +8,9 @@ import numpy as np
 SCHEMA_VERSION: int
 VERSION: str
 
+def use_onnxruntime(path: str) -> None: ...
+def onnxruntime_path() -> Optional[str]: ...
+
 class Snapshot:
     def __init__(self, path: Union[str, PathLike[str]], release: Optional[str] = None) -> None: ...
     @property

@@ -383,9 +383,25 @@ impl Snapshot {
     }
 }
 
+/// Hands the ONNX Runtime library at `path` to the embedding code (used unless ORT_DYLIB_PATH
+/// names another; the first call wins). `import dexnet` calls it with the library of the
+/// `onnxruntime` wheel the package depends on.
+#[pyfunction]
+fn use_onnxruntime(path: PathBuf) {
+    dexnet::embed::model::use_runtime(path);
+}
+
+/// The ONNX Runtime library the embedding code would load, or None when none is found.
+#[pyfunction]
+fn onnxruntime_path() -> Option<String> {
+    dexnet::embed::model::find_runtime().ok().map(|p| p.display().to_string())
+}
+
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Snapshot>()?;
+    m.add_function(wrap_pyfunction!(use_onnxruntime, m)?)?;
+    m.add_function(wrap_pyfunction!(onnxruntime_path, m)?)?;
     m.add("SCHEMA_VERSION", dexnet::store::SCHEMA_VERSION)?;
     m.add("VERSION", env!("CARGO_PKG_VERSION"))?;
     Ok(())

@@ -47,3 +47,31 @@ def test_plan_and_similar_refuse_bad_arguments(built):
         db.similar(3)
     with pytest.raises(dexnet.NoObjectError):
         db.plan("no/such", iterations=10)
+
+
+def test_onnxruntime_comes_from_the_installed_wheel(built, tmp_path):
+    """`similar` on a mesh file needs ONNX Runtime: the package hands the Rust side the library
+    of the `onnxruntime` wheel it depends on, from any folder, without ORT_DYLIB_PATH."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    from pathlib import Path
+
+    mesh = Path(__file__).resolve().parents[2] / "fixtures" / "meshes" / "sphere_r02.obj"
+    script = (
+        "import json, os, dexnet, onnxruntime\n"
+        "p = dexnet._native.onnxruntime_path()\n"
+        "db = dexnet.open(%r)\n"
+        "r = db.similar(%r, k=2)\n"
+        "print(json.dumps({'lib': p, 'pkg': os.path.dirname(onnxruntime.__file__), 'n': len(r['neighbors'])}))\n"
+    ) % (str(built.db), str(mesh))
+    env = {k: v for k, v in os.environ.items() if k != "ORT_DYLIB_PATH"}
+    out = subprocess.run(
+        [sys.executable, "-c", script], cwd=tmp_path, env=env, capture_output=True, text=True
+    )
+    assert out.returncode == 0, out.stderr
+    doc = json.loads(out.stdout)
+    assert doc["lib"].startswith(doc["pkg"]), doc
+    assert doc["n"] == 2

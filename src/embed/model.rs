@@ -8,13 +8,20 @@
 //!
 //! 1. `ORT_DYLIB_PATH`, when set and not empty (used as given, even if it does not exist, so a
 //!    wrong value is reported rather than silently replaced);
-//! 2. `.ort/onnxruntime/capi/libonnxruntime.so*` (`libonnxruntime*.dylib` on macOS) under the
+//! 2. the library a caller handed over with [`use_runtime`] (the Python package passes the one
+//!    in the `onnxruntime` wheel it depends on);
+//! 3. `.ort/onnxruntime/capi/libonnxruntime.so*` (`libonnxruntime*.dylib` on macOS) under the
 //!    current directory and each of its ancestors, then under the executable's directory and
-//!    each of its ancestors (so `target/release/dexnet` finds the repository's `.ort/`);
-//! 3. the same under the directory this crate was built from.
+//!    each of its ancestors (so `target/release/dexnet` finds the repository's `.ort/`), then
+//!    under the checkout this crate was built from (so `cargo install --path .` keeps finding
+//!    it from any folder);
+//! 4. an installed `onnxruntime` Python package: `onnxruntime/capi/` in the `site-packages` and
+//!    `dist-packages` folders of the active virtual environment (`VIRTUAL_ENV`), conda
+//!    (`CONDA_PREFIX`), the user's `~/.local` and the system's `/usr/local` and `/usr`.
 //!
 //! That `.ort/` folder is what [`INSTALL_HINT`]'s pip command creates. When nothing is found, or
-//! the library fails to load, the error says how to install it; nothing panics.
+//! the library fails to load, the error says where it looked and how to install it; nothing
+//! panics.
 //!
 //! # Model contract
 //!
@@ -67,8 +74,41 @@ pub enum ModelError {
     Run { name: String, reason: String },
 }
 
+/// The library handed over by [`use_runtime`].
+static HANDED_OVER: OnceLock<PathBuf> = OnceLock::new();
+
+/// Uses the ONNX Runtime library at `path` unless `ORT_DYLIB_PATH` names another (the first
+/// call wins; later ones are ignored). The Python package calls it with its wheel's library.
+pub fn use_runtime(path: PathBuf) {
+    let _ = HANDED_OVER.set(path);
+}
+
+/// The `python3.*/site-packages` and `dist-packages` folders under `prefix/lib`.
+fn site_packages(prefix: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let lib = prefix.join("lib");
+    let Ok(entries) = std::fs::read_dir(&lib) else { return out };
+    let mut pythons: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_str().is_some_and(|n| n.starts_with("python3")))
+        .map(|e| e.path())
+        .collect();
+    pythons.sort();
+    for py in pythons {
+        out.push(py.join("site-packages"));
+        out.push(py.join("dist-packages"));
+    }
+    out
+}
+
 /// Where ONNX Runtime was found, by the rules in the module docs.
 pub fn find_runtime() -> Result<PathBuf, ModelError> {
+    if let Some(p) = std::env::var_os("ORT_DYLIB_PATH").filter(|p| !p.is_empty()) {
+        return Ok(PathBuf::from(p));
+    }
+    if let Some(p) = HANDED_OVER.get() {
+        return Ok(p.clone());
+    }
     let mut roots: Vec<PathBuf> = Vec::new();
     if let Ok(cwd) = std::env::current_dir() {
         roots.extend(cwd.ancestors().map(Path::to_path_buf));
@@ -79,13 +119,24 @@ pub fn find_runtime() -> Result<PathBuf, ModelError> {
         roots.extend(dir.ancestors().map(Path::to_path_buf));
     }
     roots.push(PathBuf::from(env!("CARGO_MANIFEST_DIR")));
-    find_runtime_in(std::env::var_os("ORT_DYLIB_PATH").map(PathBuf::from), &roots)
+    let mut prefixes: Vec<PathBuf> = ["VIRTUAL_ENV", "CONDA_PREFIX"]
+        .iter()
+        .filter_map(|v| std::env::var_os(v).filter(|p| !p.is_empty()).map(PathBuf::from))
+        .collect();
+    if let Some(home) = std::env::var_os("HOME").filter(|p| !p.is_empty()) {
+        prefixes.push(PathBuf::from(home).join(".local"));
+    }
+    prefixes.extend([PathBuf::from("/usr/local"), PathBuf::from("/usr")]);
+    let packages: Vec<PathBuf> = prefixes.iter().flat_map(|p| site_packages(p)).collect();
+    find_runtime_in(None, &roots, &packages)
 }
 
-/// [`find_runtime`] with the environment variable's value and the search roots given.
+/// [`find_runtime`] with the environment variable's value, the `.ort` search roots and the
+/// Python package folders given.
 pub fn find_runtime_in(
     env_path: Option<PathBuf>,
     roots: &[PathBuf],
+    python_packages: &[PathBuf],
 ) -> Result<PathBuf, ModelError> {
     if let Some(p) = env_path
         && !p.as_os_str().is_empty()
@@ -94,8 +145,11 @@ pub fn find_runtime_in(
     }
     let prefix = format!("{}onnxruntime", std::env::consts::DLL_PREFIX);
     let suffix = std::env::consts::DLL_SUFFIX;
-    for root in roots {
-        let dir = root.join(".ort").join("onnxruntime").join("capi");
+    let dirs = roots
+        .iter()
+        .map(|root| root.join(".ort").join("onnxruntime").join("capi"))
+        .chain(python_packages.iter().map(|p| p.join("onnxruntime").join("capi")));
+    for dir in dirs {
         let Ok(entries) = std::fs::read_dir(&dir) else { continue };
         // `libonnxruntime.so.1.31.1` and the like, never `libonnxruntime_providers_*`; the
         // sorted first match keeps the choice independent of directory order.
@@ -115,9 +169,21 @@ pub fn find_runtime_in(
             return Ok(p);
         }
     }
+    let mut tops: Vec<String> = Vec::new();
+    for r in roots {
+        // Each chain of ancestors once: a folder whose parent comes next is named by its leaf.
+        let shown = r.display().to_string();
+        if !tops.iter().any(|t| shown.starts_with(t.as_str()) || t.starts_with(&shown)) {
+            tops.push(shown);
+        }
+    }
+    let pkgs: Vec<String> =
+        python_packages.iter().filter(|p| p.is_dir()).map(|p| p.display().to_string()).collect();
     Err(ModelError::RuntimeMissing {
         searched: format!(
-            "ORT_DYLIB_PATH and .ort/onnxruntime/capi/{prefix}{suffix}* under the current directory, the executable's directory and their parents"
+            "ORT_DYLIB_PATH; .ort/onnxruntime/capi/{prefix}{suffix}* under {} and their parents; onnxruntime/capi in the Python packages {}",
+            if tops.is_empty() { "no folder".to_string() } else { tops.join(", ") },
+            if pkgs.is_empty() { "(none found)".to_string() } else { pkgs.join(", ") }
         ),
     })
 }
@@ -314,17 +380,17 @@ mod tests {
 
     #[test]
     fn missing_runtime_error_says_how_to_install() {
-        let err =
-            find_runtime_in(None, &[std::env::temp_dir().join("no-such-dexnet-dir")]).unwrap_err();
+        let err = find_runtime_in(None, &[std::env::temp_dir().join("no-such-dexnet-dir")], &[])
+            .unwrap_err();
         let msg = err.to_string();
         assert!(msg.contains("pip install --target .ort onnxruntime==1.31.1"), "{msg}");
         assert!(msg.contains("ORT_DYLIB_PATH"), "{msg}");
         assert!(matches!(err, ModelError::RuntimeMissing { .. }));
         // An explicit environment variable wins, even over a found library.
         let p = PathBuf::from("/somewhere/libonnxruntime.so");
-        assert_eq!(find_runtime_in(Some(p.clone()), &[]).unwrap(), p);
+        assert_eq!(find_runtime_in(Some(p.clone()), &[], &[]).unwrap(), p);
         // An empty variable is the same as none.
-        assert!(find_runtime_in(Some(PathBuf::new()), &[]).is_err());
+        assert!(find_runtime_in(Some(PathBuf::new()), &[], &[]).is_err());
     }
 
     #[test]
@@ -343,13 +409,42 @@ mod tests {
             b"",
         )
         .unwrap();
-        assert!(find_runtime_in(None, std::slice::from_ref(&root)).is_err());
+        assert!(find_runtime_in(None, std::slice::from_ref(&root), &[]).is_err());
         std::fs::write(capi.join(format!("{lib}.1.31.1")), b"").unwrap();
         assert_eq!(
-            find_runtime_in(None, &[root.join("missing"), root.clone()]).unwrap(),
+            find_runtime_in(None, &[root.join("missing"), root.clone()], &[]).unwrap(),
             capi.join(format!("{lib}.1.31.1"))
         );
         std::fs::remove_dir_all(&root).unwrap();
+    }
+
+    #[test]
+    fn an_installed_onnxruntime_python_package_is_found() {
+        let venv = tempfile::tempdir().unwrap();
+        let capi = venv.path().join("lib/python3.11/site-packages/onnxruntime/capi");
+        std::fs::create_dir_all(&capi).unwrap();
+        let lib = format!(
+            "{}onnxruntime{}.1.31.1",
+            std::env::consts::DLL_PREFIX,
+            std::env::consts::DLL_SUFFIX
+        );
+        std::fs::write(capi.join(&lib), b"").unwrap();
+        let pkgs = site_packages(venv.path());
+        assert!(pkgs.contains(&venv.path().join("lib/python3.11/site-packages")), "{pkgs:?}");
+        let none = tempfile::tempdir().unwrap();
+        let roots = [none.path().to_path_buf()];
+        assert_eq!(find_runtime_in(None, &roots, &pkgs).unwrap(), capi.join(&lib));
+        // .ort under a root comes first.
+        let ort = none.path().join(".ort/onnxruntime/capi");
+        std::fs::create_dir_all(&ort).unwrap();
+        std::fs::write(ort.join(&lib), b"").unwrap();
+        assert_eq!(find_runtime_in(None, &roots, &pkgs).unwrap(), ort.join(&lib));
+        // The error names where it looked.
+        std::fs::remove_file(ort.join(&lib)).unwrap();
+        std::fs::remove_file(capi.join(&lib)).unwrap();
+        let msg = find_runtime_in(None, &roots, &pkgs).unwrap_err().to_string();
+        assert!(msg.contains(&none.path().display().to_string()), "{msg}");
+        assert!(msg.contains("site-packages"), "{msg}");
     }
 
     #[test]
