@@ -1,6 +1,10 @@
 """Read throughput of the Python package against h5py (a benchmark, not a test).
 
-Usage: .venv/bin/python tools/python_bench.py DB [--repeat 3]
+Usage: .venv/bin/python tools/python_bench.py DB [--repeat 3] [--objects N] [--grids N]
+
+--objects and --grids take the first N objects (key order) with grasps and with grids (default:
+all); `training_grasps()` then still reads every object, and the per-object loop in one snapshot
+is the figure to compare with h5py.
 
 Writes the database's grasps and grids to an HDF5 file with h5py (one group per object, the
 grasp columns and the grid as uncompressed datasets: h5py's defaults), then times, best of
@@ -41,10 +45,12 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("db")
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--objects", type=int, default=None)
+    ap.add_argument("--grids", type=int, default=None)
     a = ap.parse_args()
     db = dexnet.open(a.db)
-    keys = [o["key"] for o in db.objects() if o["grasps"]]
-    with_sdf = [o["key"] for o in db.objects() if "sdf" in o["stages"]]
+    keys = [o["key"] for o in db.objects() if o["grasps"]][: a.objects]
+    with_sdf = [o["key"] for o in db.objects() if "sdf" in o["stages"]][: a.grids]
     tmp = Path(tempfile.mkdtemp())
     h5 = tmp / "same.h5"
     with h5py.File(h5, "w") as f:
@@ -59,9 +65,11 @@ def main() -> None:
     print(f"{len(keys)} objects with {n} grasps, {len(with_sdf)} grids ({h5.stat().st_size / 1e6:.1f} MB as HDF5)")
 
     t_all, _ = best(lambda: db.training_grasps(), a.repeat)
+    db_objects = len(db.keys())
 
     def loop():
-        return [db.grasps(k) for k in keys]
+        with db.snapshot() as s:
+            return [s.grasps(k) for k in keys]
 
     t_loop, _ = best(loop, a.repeat)
 
@@ -75,8 +83,9 @@ def main() -> None:
             return {c: np.concatenate(v) for c, v in cols.items()}
 
     t_h5, _ = best(h5_grasps, a.repeat)
-    print(f"grasps  dexnet training_grasps {t_all * 1e3:8.1f} ms   per-object loop {t_loop * 1e3:8.1f} ms   "
-          f"h5py {t_h5 * 1e3:8.1f} ms   ratio h5py/dexnet {t_h5 / t_all:.1f}x")
+    print(f"grasps  dexnet training_grasps (all {db_objects} objects) {t_all * 1e3:8.1f} ms   "
+          f"per-object loop, one snapshot ({len(keys)} objects) {t_loop * 1e3:8.1f} ms   "
+          f"h5py ({len(keys)} objects) {t_h5 * 1e3:8.1f} ms   ratio h5py/dexnet loop {t_h5 / t_loop:.1f}x")
 
     if with_sdf:
         with db.snapshot() as s:
