@@ -176,6 +176,38 @@ fn a_full_disk_stops_each_writing_command_and_the_same_command_resumes() {
     merge(tmp.path(), &r);
     migrate(tmp.path());
     export(tmp.path(), &r);
+    sdf_file(tmp.path());
+}
+
+/// `dexnet sdf` writes beside the target and renames: a full disk leaves neither file.
+fn sdf_file(base: &Path) {
+    let disk = Tmpfs::mount(&base.join("sdf")).unwrap();
+    let mesh = fixtures().join("meshes/sphere_r04.off");
+    disk.fill_leaving(256);
+    for name in ["g.npz", "g.npy", "g.sdf"] {
+        let out = disk.dir.join(name);
+        let o = Command::new(env!("CARGO_BIN_EXE_dexnet"))
+            .args(["sdf", mesh.to_str().unwrap(), "--dim", "64", "--out", out.to_str().unwrap()])
+            .output()
+            .unwrap();
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(1), "sdf {name} on a full disk: {err}");
+        assert_eq!(err.lines().count(), 1, "sdf {name}: {err}");
+        assert!(
+            err.contains(name)
+                && err.contains("the disk is full")
+                && err.contains("run the same command again"),
+            "sdf {name} on a full disk: {err}"
+        );
+        assert_eq!(disk.names(), Vec::<String>::new(), "sdf {name} left files behind");
+    }
+    disk.free();
+    let out = disk.dir.join("g.npz");
+    let o = Command::new(env!("CARGO_BIN_EXE_dexnet"))
+        .args(["sdf", mesh.to_str().unwrap(), "--dim", "64", "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    succeeds(o, "sdf after freeing space");
 }
 
 /// Import commits object by object: some are in when the disk fills, the rest come with the

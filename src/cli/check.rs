@@ -34,12 +34,11 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         }
         Err(e @ (StoreError::Missing { .. } | StoreError::Busy { .. })) => return Err(e.into()),
         Err(StoreError::Damaged { path, detail }) => check::CheckReport {
-            stale: Vec::new(),
-            objects: 0,
             problems: vec![format!("{} cannot be opened: {detail}", path.display())],
+            ..Default::default()
         },
         Err(e) => {
-            check::CheckReport { objects: 0, problems: vec![e.to_string()], stale: Vec::new() }
+            check::CheckReport { objects: 0, problems: vec![e.to_string()], ..Default::default() }
         }
     };
     if args.json {
@@ -59,12 +58,19 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         for (stage, n) in &report.stale {
             t.push_str(&format!("stale: {n} {stage} records were made with other parameters or inputs than the database's; `dexnet build` recomputes them\n"));
         }
-        t.push_str(&format!(
-            "{}: {} objects, {} problems\n",
-            if report.ok() { "ok" } else { "damaged" },
-            report.objects,
-            report.problems.len()
-        ));
+        match report.other_schema {
+            // Another version is not damage: say what it is, not "damaged".
+            Some(v) => t.push_str(&format!(
+                "not checked: schema {v}, this dexnet reads schema {}\n",
+                crate::store::SCHEMA_VERSION
+            )),
+            None => t.push_str(&format!(
+                "{}: {} objects, {} problems\n",
+                if report.ok() { "ok" } else { "damaged" },
+                report.objects,
+                report.problems.len()
+            )),
+        }
         if let Some(d) = &digest {
             t.push_str(&format!("digest {d}\n  ({DIGEST_COVERS})\n"));
         }

@@ -77,7 +77,12 @@ pub fn run(_db: &Path, args: &Args) -> anyhow::Result<i32> {
         "npz" => write_npz(&grid, &tmp),
         _ => sdf::io::write_sdf_path(&grid, &tmp),
     };
-    written.with_context(|| format!("cannot write {}", tmp.display()))?;
+    // On any failure below, the partial file goes too: nothing is left under either name.
+    let fail = |e: anyhow::Error| {
+        let _ = std::fs::remove_file(&tmp);
+        e
+    };
+    written.with_context(|| format!("cannot write {}", tmp.display())).map_err(fail)?;
     // A bare .npy has no room for where the grid sits: the frame goes beside it.
     let sidecar = (kind == "npy").then(|| args.out.with_extension("json"));
     if let Some(side) = &sidecar {
@@ -89,10 +94,12 @@ pub fn run(_db: &Path, args: &Args) -> anyhow::Result<i32> {
             "convention": "value [i][j][k] is the signed distance at origin + voxel_size * (i, j, k); negative inside",
         });
         std::fs::write(side, serde_json::to_string_pretty(&doc)? + "\n")
-            .with_context(|| format!("cannot write {}", side.display()))?;
+            .with_context(|| format!("cannot write {}", side.display()))
+            .map_err(fail)?;
     }
     std::fs::rename(&tmp, &args.out)
-        .with_context(|| format!("cannot write {}", args.out.display()))?;
+        .with_context(|| format!("cannot write {}", args.out.display()))
+        .map_err(fail)?;
     if args.json {
         super::output::json(&json!({
             "mesh": args.mesh.display().to_string(),

@@ -14,6 +14,9 @@ pub struct CheckReport {
     pub problems: Vec<String>,
     /// Per stage, records a build with the recorded parameters would recompute (not damage).
     pub stale: Vec<(&'static str, usize)>,
+    /// The file's schema version when it is not this build's: not damage, and nothing else was
+    /// checked (`migrate` upgrades an older file).
+    pub other_schema: Option<u32>,
 }
 
 impl CheckReport {
@@ -39,6 +42,7 @@ pub fn run(r: &ReadTx) -> Result<CheckReport, StoreError> {
             "schema version is {}, expected {SCHEMA_VERSION}: {fix}",
             meta.schema_version
         ));
+        rep.other_schema = Some(meta.schema_version);
         return Ok(rep);
     }
     let objects = r.objects_checked()?;
