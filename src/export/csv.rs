@@ -3,10 +3,17 @@
 //! Columns, in order: `key, category, grasp_id, center_x, center_y, center_z, axis_x, axis_y,
 //! axis_z, width, contact1_x, contact1_y, contact1_z, contact2_x, contact2_y, contact2_z,
 //! normal1_x, normal1_y, normal1_z, normal2_x, normal2_y, normal2_z, pf, successes, samples,
-//! epsilon`. Everything is in the object's canonical frame (bounding-box centre at the origin,
+//! epsilon, approach_x, approach_y, approach_z, collision_free, free_approaches, fits`. Everything is in the object's canonical frame (bounding-box centre at the origin,
 //! PCA axes), in metres; `axis` is the unit closing axis (jaw 1 closes along +axis onto contact 1),
 //! `width` the distance between the contacts, normals are unit and point into the object.
-//! `contact1`/`normal1` are the grasp's contact 0, `contact2`/`normal2` its contact 1. Floats are
+//! `contact1`/`normal1` are the grasp's contact 0, `contact2`/`normal2` its contact 1. The last
+//! six come from the approach stage for the database's gripper (`build --gripper`): `approach`
+//! the best collision-free approach direction (unit, from the hand toward the object; empty when
+//! no approach is free), `collision_free` (`true` when some approach is free), `free_approaches`
+//! (how many of the searched angles are free) and `fits` (`true` when the grasp's width is within
+//! the gripper's opening). An object without current approaches (the stage has not run since its
+//! grasps changed, or the export reads a release) has empty approach fields, `false`, `0` and
+//! `false`, so every object's rows have the same columns. Floats are
 //! printed shortest-round-trip (`0.015`, `1e-7`, always with a `.` or an exponent, so a column of
 //! whole numbers still reads as float), so `float(text)` gives back the stored `f64` exactly.
 //! A missing value (no category, no quality yet) is an empty field. Text fields that contain a
@@ -27,7 +34,8 @@ use super::{ExportGrasp, ExportObject};
 /// The header line, without its newline.
 pub const HEADER: &str = "key,category,grasp_id,center_x,center_y,center_z,axis_x,axis_y,axis_z,width,\
 contact1_x,contact1_y,contact1_z,contact2_x,contact2_y,contact2_z,\
-normal1_x,normal1_y,normal1_z,normal2_x,normal2_y,normal2_z,pf,successes,samples,epsilon";
+normal1_x,normal1_y,normal1_z,normal2_x,normal2_y,normal2_z,pf,successes,samples,epsilon,\
+approach_x,approach_y,approach_z,collision_free,free_approaches,fits";
 
 /// Bytes buffered before each write to the underlying writer.
 const CHUNK: usize = 1 << 16;
@@ -95,7 +103,17 @@ impl<W: Write> CsvWriter<W> {
         if let Some(v) = g.epsilon {
             self.buf.extend_from_slice(self.floats.format(v).as_bytes());
         }
-        self.buf.push(b'\n');
+        let (direction, free, fits) = approach_columns(g);
+        for v in direction.iter().flatten() {
+            self.buf.push(b',');
+            self.buf.extend_from_slice(self.floats.format(*v).as_bytes());
+        }
+        if direction.is_none() {
+            self.buf.extend_from_slice(b",,,");
+        }
+        self.buf.extend_from_slice(if direction.is_some() { b",true," } else { b",false," });
+        push_u64(&mut self.buf, free as u64);
+        self.buf.extend_from_slice(if fits { b",true\n" } else { b",false\n" });
     }
 
     /// Flushes the rows still buffered and returns the writer.
@@ -103,6 +121,15 @@ impl<W: Write> CsvWriter<W> {
         self.w.write_all(&self.buf)?;
         self.w.flush()?;
         Ok(self.w)
+    }
+}
+
+/// A grasp's approach columns: the best free direction, how many angles are free, and whether
+/// it fits the opening; `(None, 0, false)` without current approaches.
+pub(crate) fn approach_columns(g: &ExportGrasp) -> (Option<[f64; 3]>, u32, bool) {
+    match &g.approach {
+        Some(a) => (a.direction, a.free_angles, a.fits),
+        None => (None, 0, false),
     }
 }
 
@@ -177,17 +204,28 @@ mod tests {
     #[test]
     fn rows_and_missing_values() {
         let text = String::from_utf8(bytes(&testdata::objects())).unwrap();
-        assert_eq!(HEADER.split(',').count(), 26);
+        assert_eq!(HEADER.split(',').count(), 32);
         let row0 = format!(
             "{HEADER}\n\"psb/12\"\"9,8\",\"mug, \"\"big\"\"\nred\",0,0.0,0.0,0.0,1.0,0.0,0.0,0.08,\
-             -0.04,0.0,0.0,0.04,0.0,0.0,1.0,0.0,0.0,-1.0,-0.0,-0.0,0.1,0,50,3.3333333333333334e-8\n"
+             -0.04,0.0,0.0,0.04,0.0,0.0,1.0,0.0,0.0,-1.0,-0.0,-0.0,0.1,0,50,3.3333333333333334e-8,\
+             ,,,false,0,false\n"
         );
         assert!(text.starts_with(&row0), "{text}");
-        // The grasp without quality ends in four empty fields; extreme floats keep an exponent.
+        // The grasp without quality has four empty fields, then no approach (none ran).
         assert!(text.contains(",0.30000000000000004,-1e-20,1e+21,0.0,0.0,-1.0,0.04,"), "{text}");
-        assert!(text.contains(",,,,\nycb/box,,1,"), "{text}");
-        assert!(text.ends_with(",,,\n"));
+        assert!(text.contains(",,,,,,,false,0,false\nycb/box,,1,"), "{text}");
+        assert!(text.ends_with(",,,,,,,false,0,false\n"));
         assert!(!text.contains("flat/empty"));
+        // With approaches: the best direction, the flag, the count and the fit.
+        let text = String::from_utf8(bytes(&testdata::with_approaches())).unwrap();
+        // (The first object's category holds a newline: its rows span two lines.)
+        let rows: Vec<&str> =
+            text.lines().skip(1).filter(|l| l.contains(",true,") || l.contains(",false,")).collect();
+        assert_eq!(rows.len(), 4);
+        assert!(rows[0].ends_with(",0.0,0.6,-0.8,true,12,true"), "{}", rows[0]);
+        assert!(rows[1].ends_with(",,,,false,0,false"), "{}", rows[1]);
+        assert!(rows[2].ends_with(",-1.0,0.0,0.0,true,36,true"), "{}", rows[2]);
+        assert!(rows[3].ends_with(",,,,false,0,false"), "{}", rows[3]);
         let mut d = Vec::new();
         for v in [0u64, 7, 10, 4_294_967_295, u64::MAX] {
             d.clear();
@@ -222,7 +260,7 @@ mod tests {
 
     #[test]
     fn pandas_reads_what_was_written() {
-        let objects = testdata::objects();
+        let objects = testdata::with_approaches();
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("g.csv");
         std::fs::write(&path, bytes(&objects)).unwrap();
@@ -244,6 +282,15 @@ mod tests {
             "samples",
         ] {
             assert_eq!(dtypes[c], "float64", "{c}");
+        }
+        for (c, want) in [
+            ("approach_x", "float64"),
+            ("approach_z", "float64"),
+            ("collision_free", "bool"),
+            ("free_approaches", "int64"),
+            ("fits", "bool"),
+        ] {
+            assert_eq!(dtypes[c], want, "{c}");
         }
         let rows = t["rows_round_trip"].as_array().unwrap();
         let grasps: Vec<(&ExportObject, &ExportGrasp)> =
@@ -288,6 +335,13 @@ mod tests {
             assert!(same(&row["epsilon"], g.epsilon));
             assert!(same(&row["successes"], g.successes.map(f64::from)));
             assert!(same(&row["samples"], g.samples.map(f64::from)));
+            let (direction, free, fits) = approach_columns(g);
+            for (k, name) in ["approach_x", "approach_y", "approach_z"].iter().enumerate() {
+                assert!(same(&row[*name], direction.map(|d| d[k])), "{name}");
+            }
+            assert_eq!(row["collision_free"], direction.is_some());
+            assert_eq!(row["free_approaches"], free);
+            assert_eq!(row["fits"], fits);
         }
         // A plain `read_csv` agrees to within one ulp (exactly, with pandas 3).
         let default_rows = t["rows"].as_array().unwrap();

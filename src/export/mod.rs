@@ -340,6 +340,26 @@ pub(crate) mod testdata {
         ]
     }
 
+    /// [`objects`] with the approach stage's results on the first object (a free best approach,
+    /// a grasp too wide for the hand, every angle free) and none on the others.
+    pub fn with_approaches() -> Vec<ExportObject> {
+        let mut objects = objects();
+        let approach = |direction: Option<[f64; 3]>, free_angles, fits| ExportApproach {
+            direction,
+            free_angles,
+            angles: 36,
+            fits,
+            real_hand: true,
+            tcp: [0.0, 0.0, 0.1034],
+            hand_pf: Some(0.5),
+        };
+        let g = &mut objects[0].grasps;
+        g[0].approach = Some(approach(Some([0.0, 0.6, -0.8]), 12, true));
+        g[1].approach = Some(approach(None, 0, false));
+        g[2].approach = Some(approach(Some([-1.0, 0.0, 0.0]), 36, true));
+        objects
+    }
+
     /// The Python with numpy, pandas and h5py the reader tests run, if any: `DEXNET_PYTHON`,
     /// the project's `.venv` (made by `tools/setup.sh`), `~/peers/.venv`, then `python3`.
     pub fn python() -> Option<std::path::PathBuf> {

@@ -39,6 +39,17 @@ element!(f32, "<f4");
 element!(i64, "<i8");
 element!(u8, "|u1");
 
+/// NumPy's `bool` (`|b1`): one byte, 0 or 1.
+impl Element for bool {
+    const DESCR: &'static str = "|b1";
+    #[inline]
+    fn encode(data: &[Self], out: &mut [u8]) {
+        for (o, v) in out.iter_mut().zip(data) {
+            *o = u8::from(*v);
+        }
+    }
+}
+
 /// The `.npy` header for an array of `descr` elements with `shape` (empty for a 0-d array),
 /// byte-identical to NumPy's.
 pub fn header(descr: &str, shape: &[usize]) -> Vec<u8> {

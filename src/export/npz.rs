@@ -7,7 +7,12 @@
 //! `grasp_id` (N, int64), `center`, `axis` (N, 3, float64), `width` (N, float64),
 //! `contacts`, `normals` (N, 2, 3, float64), `pf` (N, float64, NaN when not evaluated),
 //! `successes`, `samples` (N, int64, -1 when not evaluated), `epsilon` (N, float64, NaN when
-//! missing). Frames and conventions are the csv's: canonical object frame, metres, `axis` the
+//! missing), and from the approach stage for the database's gripper: `approach` (N, 3, float64,
+//! the best collision-free approach direction, unit, from the hand toward the object; NaN rows
+//! when no approach is free), `collision_free` (N, bool, some approach is free),
+//! `free_approaches` (N, int64, how many of the searched angles are free) and `fits` (N, bool,
+//! the grasp's width is within the gripper's opening); grasps of an object without current
+//! approaches have NaN, false, 0 and false, so the arrays cover every grasp. Frames and conventions are the csv's: canonical object frame, metres, `axis` the
 //! unit closing axis along which jaw 1 closes onto `contacts[:, 0]`, normals unit and pointing
 //! into the object. When any object has an SDF grid: `sdf_<i>` (float32, (d, d, d), indexed
 //! `[i][j][k]` with k fastest, the value at `sdf_origin[i] + voxel_size * (i, j, k)`) for each
@@ -42,6 +47,10 @@ pub struct NpzWriter<W: Write> {
     successes: Vec<i64>,
     samples: Vec<i64>,
     epsilon: Vec<f64>,
+    approach: Vec<f64>,
+    collision_free: Vec<bool>,
+    free_approaches: Vec<i64>,
+    fits: Vec<bool>,
     any_sdf: bool,
     sdf_origin: Vec<f64>,
     sdf_voxel_size: Vec<f64>,
@@ -70,6 +79,10 @@ impl<W: Write> NpzWriter<W> {
             successes: Vec::new(),
             samples: Vec::new(),
             epsilon: Vec::new(),
+            approach: Vec::new(),
+            collision_free: Vec::new(),
+            free_approaches: Vec::new(),
+            fits: Vec::new(),
             any_sdf: false,
             sdf_origin: Vec::new(),
             sdf_voxel_size: Vec::new(),
@@ -94,7 +107,7 @@ impl<W: Write> NpzWriter<W> {
         for v in [&mut self.width, &mut self.pf, &mut self.epsilon] {
             v.reserve(grasps);
         }
-        for v in [&mut self.center, &mut self.axis] {
+        for v in [&mut self.center, &mut self.axis, &mut self.approach] {
             v.reserve(3 * grasps);
         }
         for v in [&mut self.contacts, &mut self.normals] {
@@ -155,6 +168,11 @@ impl<W: Write> NpzWriter<W> {
             self.successes.push(g.successes.map_or(-1, i64::from));
             self.samples.push(g.samples.map_or(-1, i64::from));
             self.epsilon.push(g.epsilon.unwrap_or(f64::NAN));
+            let (direction, free, fits) = super::csv::approach_columns(g);
+            self.approach.extend_from_slice(&direction.unwrap_or([f64::NAN; 3]));
+            self.collision_free.push(direction.is_some());
+            self.free_approaches.push(i64::from(free));
+            self.fits.push(fits);
         }
         Ok(())
     }
@@ -180,6 +198,10 @@ impl<W: Write> NpzWriter<W> {
         zip.add_array("successes.npy", &[n], &self.successes)?;
         zip.add_array("samples.npy", &[n], &self.samples)?;
         zip.add_array("epsilon.npy", &[n], &self.epsilon)?;
+        zip.add_array("approach.npy", &[n, 3], &self.approach)?;
+        zip.add_array("collision_free.npy", &[n], &self.collision_free)?;
+        zip.add_array("free_approaches.npy", &[n], &self.free_approaches)?;
+        zip.add_array("fits.npy", &[n], &self.fits)?;
         if self.any_sdf {
             zip.add_array("sdf_origin.npy", &[m, 3], &self.sdf_origin)?;
             zip.add_array("sdf_voxel_size.npy", &[m], &self.sdf_voxel_size)?;
@@ -247,7 +269,7 @@ mod tests {
 
     #[test]
     fn numpy_loads_every_array() {
-        let objects = testdata::objects();
+        let objects = testdata::with_approaches();
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("g.npz");
         std::fs::write(&path, bytes(&objects)).unwrap();
@@ -298,6 +320,10 @@ mod tests {
             ("successes", "int64", vec![n]),
             ("samples", "int64", vec![n]),
             ("epsilon", "float64", vec![n]),
+            ("approach", "float64", vec![n, 3]),
+            ("collision_free", "bool", vec![n]),
+            ("free_approaches", "int64", vec![n]),
+            ("fits", "bool", vec![n]),
             ("scale", "float64", vec![3]),
             ("obj_from_file", "float64", vec![3, 4, 4]),
             ("sdf_origin", "float64", vec![3, 3]),
@@ -333,6 +359,20 @@ mod tests {
             ints("samples"),
             grasps.iter().map(|(_, g)| g.samples.map_or(-1, i64::from)).collect::<Vec<_>>()
         );
+        let columns: Vec<_> =
+            grasps.iter().map(|(_, g)| crate::export::csv::approach_columns(g)).collect();
+        assert!(same(
+            &floats("approach"),
+            &columns.iter().flat_map(|c| c.0.unwrap_or([f64::NAN; 3])).collect::<Vec<_>>()
+        ));
+        let bools = |name: &str| -> Vec<bool> {
+            a[name]["data"].as_array().unwrap().iter().map(|v| v.as_bool().unwrap()).collect()
+        };
+        let want_free: Vec<bool> = columns.iter().map(|c| c.0.is_some()).collect();
+        assert_eq!(bools("collision_free"), want_free);
+        assert_eq!(want_free, [true, false, true, false]);
+        assert_eq!(ints("free_approaches"), columns.iter().map(|c| c.1 as i64).collect::<Vec<_>>());
+        assert_eq!(bools("fits"), columns.iter().map(|c| c.2).collect::<Vec<_>>());
         assert_eq!(floats("obj_from_file")[..16], objects[0].obj_from_file);
         let sdf = objects[0].sdf.as_ref().unwrap();
         assert_eq!(floats("sdf_0"), sdf.values.iter().map(|&v| v as f64).collect::<Vec<_>>());
