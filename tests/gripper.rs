@@ -11,11 +11,23 @@ use crate::common::*;
 const SMALL: [&str; 6] = ["--grasps", "16", "--samples", "10", "--sdf-dim", "40"];
 
 fn imported(dir: &Path, name: &str) -> PathBuf {
+    imported_with(dir, name, &[])
+}
+
+/// The mug and the box at their own metric size (`--scanned`), not rescaled to the sampler's
+/// gripper: the 4 cm side of the box fits a Panda, the rescaled 8 cm one would not.
+pub(crate) fn imported_metric(dir: &Path, name: &str) -> PathBuf {
+    imported_with(dir, name, &["--scanned"])
+}
+
+fn imported_with(dir: &Path, name: &str, extra: &[&str]) -> PathBuf {
     let db = dir.join(name);
     assert!(run_dexnet(&db, &["init"]).status.success());
     let mug = fixtures().join("meshes/mug_r04_h10.obj");
     let bar = fixtures().join("meshes/box_04x06x10.obj");
-    let o = run_dexnet(&db, &["import", mug.to_str().unwrap(), bar.to_str().unwrap()]);
+    let mut args = vec!["import", mug.to_str().unwrap(), bar.to_str().unwrap()];
+    args.extend(extra);
+    let o = run_dexnet(&db, &args);
     assert!(o.status.success(), "{}", stderr(&o));
     db
 }
@@ -113,4 +125,144 @@ fn a_bad_gripper_file_is_one_sentence_naming_it() {
     let o = run_dexnet(&db, &["build", "--gripper", "franka"]);
     assert_eq!(o.status.code(), Some(1));
     assert!(stderr(&o).contains("panda"), "{}", stderr(&o));
+}
+
+/// Runs tools/check_exports.py on `args` with the repository's Python readers, or prints why not.
+fn read_exports(args: &[&str]) -> Option<serde_json::Value> {
+    let Some(py) = python_with(&["numpy", "pandas", "h5py"]) else {
+        let msg = "skipping the reader check: no python3 with numpy, pandas and h5py (tools/setup.sh)";
+        assert!(std::env::var_os("CI").is_none(), "{msg}, and CI must run it");
+        println!("{msg}");
+        return None;
+    };
+    let o = std::process::Command::new(py)
+        .arg(root().join("tools/check_exports.py"))
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "check_exports.py: {}", String::from_utf8_lossy(&o.stderr));
+    Some(serde_json::from_slice(&o.stdout).unwrap())
+}
+
+#[test]
+fn csv_npz_and_show_report_each_grasps_approaches() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = imported_metric(dir.path(), "a.redb");
+    build(&db, "panda");
+    // A third object built without the approach stage: its rows keep the same columns.
+    let cyl = fixtures().join("meshes/cylinder_r02_h10.off");
+    assert!(run_dexnet(&db, &["import", "--scanned", cyl.to_str().unwrap()]).status.success());
+    let mut args = vec!["build", "--stages", "sdf,grasps,quality", "--gripper", "panda"];
+    args.extend(SMALL);
+    let o = run_dexnet(&db, &args);
+    assert!(o.status.success(), "{}", stderr(&o));
+
+    // The truth, from the records: per (key, id) the free count, the fit and the best direction.
+    let mut truth = std::collections::BTreeMap::new();
+    {
+        let s = Store::open(&db, Access::Read).unwrap();
+        let r = s.read().unwrap();
+        for key in r.grasp_keys().unwrap() {
+            let g = r.grasps(&key).unwrap().unwrap();
+            let a = r.approaches(&key).unwrap();
+            for (i, gr) in g.grasps.iter().enumerate() {
+                let ap = a.as_ref().map(|a| &a.approaches[i]);
+                let dir = ap.and_then(|ap| ap.best).map(|b| {
+                    dexnet::gripper::approach::approach_at(
+                        &gr.center.into(),
+                        &gr.axis.into(),
+                        b,
+                        a.as_ref().unwrap().params.angles,
+                    )
+                });
+                truth.insert(
+                    (key.clone(), gr.id as u64),
+                    (ap.map(|x| x.free.count_ones() as u64), ap.map(|x| x.fits), dir, gr.axis),
+                );
+            }
+        }
+    }
+    assert_eq!(truth.keys().map(|k| &k.0).collect::<std::collections::BTreeSet<_>>().len(), 3);
+    assert!(truth.values().any(|t| t.0.is_none()), "the cylinder has no approaches");
+    assert!(truth.values().any(|t| t.0.is_some_and(|n| n > 0)), "some grasps have free approaches");
+    assert!(truth.values().any(|t| t.1 == Some(false)), "some grasps are too wide");
+
+    // show: free_approaches and fits on every ranked grasp when approaches exist.
+    for key in ["meshes/mug_r04_h10", "meshes/box_04x06x10", "meshes/cylinder_r02_h10"] {
+        let doc = json(&run_dexnet(&db, &["show", key, "--json", "--top", "1000"]));
+        let grasps = doc["grasps"].as_array().unwrap();
+        assert!(!grasps.is_empty(), "{key}");
+        for g in grasps {
+            let t = &truth[&(key.to_string(), g["id"].as_u64().unwrap())];
+            assert_eq!(g["free_approaches"].as_u64(), t.0, "{key} {g}");
+            assert_eq!(g["fits"].as_bool(), t.1, "{key} {g}");
+        }
+        let has = key != "meshes/cylinder_r02_h10";
+        assert_eq!(doc["gripper"].as_str(), has.then_some("panda"), "{key}");
+        let text = stdout(&run_dexnet(&db, &["show", key, "--top", "1000"]));
+        assert_eq!(text.contains("free approaches") || text.contains("too wide"), has, "{text}");
+    }
+
+    let out = dir.path().join("out");
+    std::fs::create_dir(&out).unwrap();
+    let (csv, npz) = (out.join("g.csv"), out.join("g.npz"));
+    for (f, p) in [("csv", &csv), ("npz", &npz)] {
+        let o = run_dexnet(&db, &["export", "--format", f, "--out", p.to_str().unwrap()]);
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    let Some(doc) =
+        read_exports(&["--csv", csv.to_str().unwrap(), "--npz", npz.to_str().unwrap()])
+    else {
+        return;
+    };
+    let check = |key: &str, id: u64, dir: [Option<f64>; 3], free: bool, n: u64, fits: bool| {
+        let t = &truth[&(key.to_string(), id)];
+        assert_eq!(n, t.0.unwrap_or(0), "{key} {id}");
+        assert_eq!(fits, t.1.unwrap_or(false), "{key} {id}");
+        assert_eq!(free, t.2.is_some(), "{key} {id}");
+        assert_eq!(free, n > 0, "{key} {id}: collision_free is some angle free");
+        match t.2 {
+            Some(d) => {
+                let got = dir.map(|x| x.unwrap());
+                for k in 0..3 {
+                    assert!((got[k] - d[k]).abs() < 1e-12, "{key} {id}: {got:?} vs {d:?}");
+                }
+                let dot: f64 = (0..3).map(|k| got[k] * t.3[k]).sum();
+                assert!(dot.abs() < 1e-9, "the approach is perpendicular to the closing axis");
+            }
+            None => assert!(dir.iter().all(Option::is_none), "{key} {id}: NaN without one"),
+        }
+    };
+    let c = &doc["csv"][csv.to_str().unwrap()];
+    assert_eq!(c["dtypes"]["collision_free"], "bool");
+    assert_eq!(c["dtypes"]["fits"], "bool");
+    assert_eq!(c["dtypes"]["free_approaches"], "int64");
+    let rows = c["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), truth.len());
+    for r in rows {
+        check(
+            r["key"].as_str().unwrap(),
+            r["grasp_id"].as_u64().unwrap(),
+            ["approach_x", "approach_y", "approach_z"].map(|n| r[n].as_f64()),
+            r["collision_free"].as_bool().unwrap(),
+            r["free_approaches"].as_u64().unwrap(),
+            r["fits"].as_bool().unwrap(),
+        );
+    }
+    let n = &doc["npz"][npz.to_str().unwrap()];
+    assert_eq!(n["approach"]["shape"], serde_json::json!([truth.len(), 3]));
+    assert_eq!(n["collision_free"]["dtype"], "bool");
+    let data = |name: &str| n[name]["data"].as_array().unwrap().clone();
+    let (ids, objs, dirs) = (data("grasp_id"), data("object_index"), data("approach"));
+    for i in 0..truth.len() {
+        let key = n["keys"]["data"][objs[i].as_u64().unwrap() as usize].as_str().unwrap();
+        check(
+            key,
+            ids[i].as_u64().unwrap(),
+            [0, 1, 2].map(|k| dirs[3 * i + k].as_f64()),
+            data("collision_free")[i].as_bool().unwrap(),
+            data("free_approaches")[i].as_u64().unwrap(),
+            data("fits")[i].as_bool().unwrap(),
+        );
+    }
 }

@@ -5,10 +5,16 @@ use std::path::Path;
 use serde_json::json;
 
 use super::output::vec3;
+use crate::records::v2::{ApproachSetRecord, approach_grasps_hash};
 use crate::store::{Access, Store};
 
-/// Grasps best first: by P_F, then epsilon, then id; in sampling order before labelling.
-fn ranked_grasps(set: &crate::records::v1::GraspSetRecord) -> Vec<serde_json::Value> {
+/// Grasps best first: by P_F, then epsilon, then id; in sampling order before labelling. With
+/// `approaches` (current for this grasp set) each grasp also says how many approach angles are
+/// free and whether it fits the gripper's opening.
+fn ranked_grasps(
+    set: &crate::records::v1::GraspSetRecord,
+    approaches: Option<&ApproachSetRecord>,
+) -> Vec<serde_json::Value> {
     let mut idx: Vec<usize> = (0..set.grasps.len()).collect();
     if let Some(q) = &set.quality {
         idx.sort_by(|&a, &b| {
@@ -20,14 +26,19 @@ fn ranked_grasps(set: &crate::records::v1::GraspSetRecord) -> Vec<serde_json::Va
         .map(|&i| {
             let g = &set.grasps[i];
             let q = set.quality.as_ref().and_then(|q| q.labels.get(i));
-            json!({
+            let mut doc = json!({
                 "id": g.id,
                 "center": vec3(&g.center),
                 "axis": vec3(&g.axis),
                 "width": g.width,
                 "pf": q.map(|q| q.pf),
                 "epsilon": q.map(|q| q.epsilon),
-            })
+            });
+            if let Some(a) = approaches.and_then(|a| a.approaches.get(i)) {
+                doc["free_approaches"] = json!(a.free.count_ones());
+                doc["fits"] = json!(a.fits);
+            }
+            doc
         })
         .collect()
 }
@@ -66,7 +77,16 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         None => None,
     };
     let set = r.grasps(&o.key)?;
-    let ranked = set.as_ref().map(ranked_grasps).unwrap_or_default();
+    // Approaches count only while they describe these very grasps.
+    let approaches = match &set {
+        Some(set) => r.approaches(&o.key)?.filter(|a| {
+            a.approaches.len() == set.grasps.len()
+                && a.grasps_hash == approach_grasps_hash(&set.grasps)
+        }),
+        None => None,
+    };
+    let ranked =
+        set.as_ref().map(|s| ranked_grasps(s, approaches.as_ref())).unwrap_or_default();
     let best_pf = ranked.first().and_then(|g| g["pf"].as_f64());
     let doc = json!({
         "key": o.key,
@@ -91,6 +111,8 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         "num_grasps": set.as_ref().map(|s| s.grasps.len()).unwrap_or(0),
         "grasp_shortfall": set.as_ref().and_then(|s| s.shortfall.clone()),
         "best_pf": best_pf,
+        "gripper": approaches.as_ref().map(|a| a.params.gripper.clone()),
+        "approach_angles": approaches.as_ref().map(|a| a.params.angles),
         "grasps": ranked.iter().take(args.top).collect::<Vec<_>>(),
         "preprocessing": {
             "source_vertices": s.source_vertices,
@@ -167,6 +189,15 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         if let Some(pf) = best_pf {
             t.push_str(&format!("  best P_F    {pf:.3}\n"));
         }
+        if let Some(a) = &approaches {
+            let free = a.approaches.iter().filter(|x| x.free != 0).count();
+            t.push_str(&format!(
+                "  gripper     {}: {free} of {} grasps with a free approach ({} angles each)\n",
+                a.params.gripper,
+                a.approaches.len(),
+                a.params.angles
+            ));
+        }
         if !ranked.is_empty() {
             t.push_str(
                 "  (grasps in dexnet's canonical frame, metres; `show --json` gives obj_from_file, \
@@ -184,8 +215,13 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
                     })
                     .unwrap_or_default()
             };
+            let free = match (g["free_approaches"].as_u64(), &approaches) {
+                (Some(_), _) if g["fits"] == false => " too wide for the gripper".to_string(),
+                (Some(n), Some(a)) => format!(" free approaches {n}/{}", a.params.angles),
+                _ => String::new(),
+            };
             t.push_str(&format!(
-                "    #{:<4} center [{}] axis [{}] width {:.4} m{}\n",
+                "    #{:<4} center [{}] axis [{}] width {:.4} m{}{free}\n",
                 g["id"],
                 f(&g["center"]),
                 f(&g["axis"]),
