@@ -266,3 +266,63 @@ fn csv_npz_and_show_report_each_grasps_approaches() {
         );
     }
 }
+
+/// RGB pixels of a PNG file.
+fn png_rgb(path: &Path) -> Vec<[u8; 3]> {
+    let dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
+    let mut reader = dec.read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    assert_eq!(info.color_type, png::ColorType::Rgb);
+    buf.truncate(info.buffer_size());
+    buf.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()
+}
+
+#[test]
+fn render_draws_the_hand_for_a_real_gripper_only() {
+    let dir = tempfile::tempdir().unwrap();
+    let generic = imported_metric(dir.path(), "generic.redb");
+    build(&generic, "generic");
+    let panda = imported_metric(dir.path(), "panda.redb");
+    build(&panda, "panda");
+    let key = "meshes/box_04x06x10";
+    let render = |db: &Path, name: &str, extra: &[&str]| {
+        let out = dir.path().join(name);
+        let mut args = vec!["render", key, "--out", out.to_str().unwrap(), "--json"];
+        args.extend(extra);
+        let o = run_dexnet(db, &args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        (out, json(&o))
+    };
+    let (g, gdoc) = render(&generic, "generic.png", &[]);
+    let (g0, _) = render(&generic, "generic-0.png", &["--hands", "0"]);
+    let (p, pdoc) = render(&panda, "panda.png", &[]);
+    let (p0, _) = render(&panda, "panda-0.png", &["--hands", "0"]);
+    // The ideal jaws have no hand: the picture is the one without hands, byte for byte; and the
+    // Panda's without hands is the generic one (same grasps, same labels).
+    assert_eq!(std::fs::read(&g).unwrap(), std::fs::read(&g0).unwrap());
+    assert_eq!(std::fs::read(&p0).unwrap(), std::fs::read(&g).unwrap());
+    let drawn = |d: &serde_json::Value| {
+        d["grasps"].as_array().unwrap().iter().filter(|g| g["hand"] == true).count()
+    };
+    assert_eq!(drawn(&gdoc), 0);
+    assert_eq!(drawn(&pdoc), 3, "{pdoc}");
+    // The hand is translucent blue: pixels tinted blue (the object is neutral grey, the grasps
+    // green to red) appear around the grasps with the Panda only.
+    let blue = |px: &[[u8; 3]]| {
+        px.iter().filter(|c| c[2] as i32 >= c[1] as i32 + 6 && c[2] as i32 >= c[0] as i32 + 10).count()
+    };
+    let (gp, pp) = (png_rgb(&g), png_rgb(&p));
+    assert_eq!(gp.len(), pp.len());
+    assert!(blue(&gp) < 50, "generic: {} blue pixels", blue(&gp));
+    assert!(blue(&pp) > 2000, "panda: {} blue pixels", blue(&pp));
+    // A description that is not the stored hand is refused with a sentence.
+    let out = dir.path().join("wrong.png");
+    let o = run_dexnet(
+        &panda,
+        &["render", key, "--out", out.to_str().unwrap(), "--gripper", "robotiq-2f85"],
+    );
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("not the hand"), "{}", stderr(&o));
+    assert!(!out.exists());
+}

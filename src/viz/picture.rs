@@ -35,6 +35,15 @@
 //! [`PictureOptions::auto_view`] picks the camera by [`best_view`]. A grasp whose contacts
 //! are not finite or coincide is skipped. An optional legend, in the image corner that covers
 //! the fewest object pixels, lists the best few ranks with their scores, and the worst.
+//!
+//! # Hands
+//!
+//! [`PictureOptions::hands`] draws gripper bodies: each [`HandMark`] is a list of boxes in its
+//! own frame and the rigid pose that carries them into the mesh's frame. Every box face is
+//! filled translucent (so the object and the grasps stay visible through it) and its edges are
+//! stroked, solid in front of the surface and dashed behind it, under the grasps. The camera
+//! also frames the box corners that lie within one and a half box diagonals of the object.
+//! Without hands the picture is exactly as before.
 
 use super::canvas::{self, Anchor, GLYPH_H, Line, Prim, text_width};
 use super::{Rgb, VizError, check_size};
@@ -85,6 +94,36 @@ impl GraspMark {
     }
 }
 
+/// A gripper body to draw: axis-aligned boxes in the hand's own frame, placed in the mesh's
+/// frame by `p_mesh = origin + rotation p_hand` (`rotation` row-major, a proper rotation).
+#[derive(Clone, Debug, PartialEq)]
+pub struct HandMark {
+    /// Each box as its `(min, max)` corners in the hand frame.
+    pub boxes: Vec<([f64; 3], [f64; 3])>,
+    pub rotation: [[f64; 3]; 3],
+    pub origin: [f64; 3],
+}
+
+impl HandMark {
+    /// The eight corners of box `b` in the mesh frame, corner `i` taking `max` on axis `k` when
+    /// bit `k` of `i` is set.
+    fn corners(&self, b: &([f64; 3], [f64; 3])) -> [[f64; 3]; 8] {
+        std::array::from_fn(|i| {
+            let p = [0, 1, 2].map(|k| if (i >> k) & 1 == 1 { b.1[k] } else { b.0[k] });
+            add(self.origin, [0, 1, 2].map(|r| dot(self.rotation[r], p)))
+        })
+    }
+
+    /// True when every number is finite.
+    fn is_finite(&self) -> bool {
+        self.origin
+            .iter()
+            .chain(self.rotation.iter().flatten())
+            .chain(self.boxes.iter().flat_map(|(a, b)| a.iter().chain(b)))
+            .all(|x| x.is_finite())
+    }
+}
+
 /// How the picture is made.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PictureOptions {
@@ -111,6 +150,8 @@ pub struct PictureOptions {
     /// Ignore the azimuth and elevation and choose the view that shows the most of the object
     /// and its grasps ([`best_view`]).
     pub auto_view: bool,
+    /// Gripper bodies drawn translucent under the grasps (see the module docs); none by default.
+    pub hands: Vec<HandMark>,
 }
 
 impl Default for PictureOptions {
@@ -128,6 +169,7 @@ impl Default for PictureOptions {
             score_range: None,
             finger: None,
             auto_view: false,
+            hands: Vec::new(),
         }
     }
 }
@@ -299,7 +341,8 @@ pub fn render_picture_with(
             *px = p;
         }
     }
-    let prims = grasp_prims(&cam, &depth, grasps, opts, size);
+    let mut prims = hand_prims(&cam, &depth, &opts.hands, size);
+    prims.extend(grasp_prims(&cam, &depth, grasps, opts, size));
     canvas::rasterize(&mut pm, &prims);
     canvas::pixmap_png(&pm)
 }
@@ -313,10 +356,16 @@ pub fn picture_camera(
 ) -> PictureCamera {
     let (lo, hi) = bounds;
     let (c, diag) = (lerp(lo, hi, 0.5), norm(sub(hi, lo)));
+    let corners = opts
+        .hands
+        .iter()
+        .filter(|h| h.is_finite())
+        .flat_map(|h| h.boxes.iter().flat_map(|b| h.corners(b)));
     let ends: Vec<[f64; 3]> = grasps
         .iter()
         .filter_map(|g| jaw_ends(g, opts))
         .flat_map(|(a, b)| [a, b])
+        .chain(corners)
         .filter(|p| norm(sub(*p, c)) <= 1.5 * diag)
         .collect();
     PictureCamera::framing_points(lo, hi, &ends, opts)
@@ -561,6 +610,102 @@ fn ramp(t: f64) -> Rgb {
     if t <= 0.5 { g.lerp(o, t * 2.0) } else { o.lerp(r, t * 2.0 - 1.0) }
 }
 
+/// The projected segments `segs`, split into image polylines in front of the surface and
+/// behind it (each at least two points; a run ends at the sample where visibility changes, so
+/// the parts meet).
+#[allow(clippy::type_complexity)]
+fn split_by_visibility(
+    cam: &PictureCamera,
+    segs: &[([f64; 3], [f64; 3])],
+    visible: &dyn Fn([f64; 3]) -> bool,
+) -> (Vec<Vec<(f64, f64)>>, Vec<Vec<(f64, f64)>>) {
+    let (mut shown, mut hidden) = (Vec::new(), Vec::new());
+    for &(p, q) in segs {
+        let (Some(pp), Some(qq)) = (cam.project(p), cam.project(q)) else { continue };
+        let steps = ((pp.0 - qq.0).hypot(pp.1 - qq.1) / 2.0).ceil().clamp(2.0, 4000.0) as usize;
+        let mut run: Vec<(f64, f64)> = Vec::new();
+        let mut run_vis = None;
+        for k in 0..=steps {
+            let x = lerp(p, q, k as f64 / steps as f64);
+            let Some((u, v, _)) = cam.project(x) else { continue };
+            let vis = visible(x);
+            if run_vis.is_some_and(|r| r != vis) {
+                // Close the run at this sample so the two parts meet.
+                run.push((u, v));
+                let done = std::mem::take(&mut run);
+                if run_vis == Some(true) { shown.push(done) } else { hidden.push(done) }
+            }
+            run_vis = Some(vis);
+            run.push((u, v));
+        }
+        if run.len() >= 2 {
+            if run_vis == Some(true) { shown.push(run) } else { hidden.push(run) }
+        }
+    }
+    (shown, hidden)
+}
+
+/// Visible: in front of the depth image, give or take a tolerance for the surface itself.
+fn is_visible(cam: &PictureCamera, depth: &[f64], size: f64, p: [f64; 3]) -> bool {
+    let (w, h) = (cam.width as usize, cam.height as usize);
+    let Some((u, v, z)) = cam.project(p) else { return false };
+    if u < 0.0 || v < 0.0 || u >= w as f64 || v >= h as f64 {
+        return true;
+    }
+    let zb = depth[v as usize * w + u as usize];
+    z <= zb + 0.01 * size + 3.0 * cam.footprint(z)
+}
+
+/// Fill and stroke primitives for the hands: translucent faces, edges solid where in front of
+/// the surface and dashed behind it.
+fn hand_prims(cam: &PictureCamera, depth: &[f64], hands: &[HandMark], size: f64) -> Vec<Prim> {
+    const FILL: Rgb = Rgb(70, 110, 190);
+    const EDGE: Rgb = Rgb(25, 45, 110);
+    // The faces of a box as corner indices (bit k of an index: max on axis k), in cycle order.
+    const FACES: [[usize; 4]; 6] =
+        [[0, 2, 6, 4], [1, 3, 7, 5], [0, 1, 5, 4], [2, 3, 7, 6], [0, 1, 3, 2], [4, 5, 7, 6]];
+    let visible = |p: [f64; 3]| is_visible(cam, depth, size, p);
+    let mut prims = Vec::new();
+    for hand in hands.iter().filter(|h| h.is_finite()) {
+        let mut polygons = Vec::new();
+        let mut edges = Vec::new();
+        for b in &hand.boxes {
+            let c = hand.corners(b);
+            for f in FACES {
+                let poly: Option<Vec<(f64, f64)>> =
+                    f.iter().map(|&i| cam.project(c[i]).map(|(u, v, _)| (u, v))).collect();
+                // The faces go in one polygon each, so overlapping faces do not cancel out.
+                if let Some(poly) = poly {
+                    polygons.push(poly);
+                }
+            }
+            for i in 0..8usize {
+                for k in 0..3 {
+                    if (i >> k) & 1 == 0 {
+                        edges.push((c[i], c[i | 1 << k]));
+                    }
+                }
+            }
+        }
+        for poly in polygons {
+            prims.push(Prim::Fill {
+                polygons: vec![poly],
+                color: FILL,
+                opacity: 0.12,
+                clip: None,
+                class: "",
+            });
+        }
+        let (shown, hidden) = split_by_visibility(cam, &edges, &visible);
+        let line = |subpaths, width, opacity, dash| {
+            Prim::Line(Line { subpaths, color: EDGE, width, opacity, dash, clip: None, class: "" })
+        };
+        prims.push(line(hidden, 1.0, 0.45, Some((4.0, 3.0))));
+        prims.push(line(shown, 1.4, 0.9, None));
+    }
+    prims
+}
+
 /// Stroke primitives for the grasps, hidden parts dashed.
 fn grasp_prims(
     cam: &PictureCamera,
@@ -570,15 +715,7 @@ fn grasp_prims(
     size: f64,
 ) -> Vec<Prim> {
     let (w, h) = (cam.width as usize, cam.height as usize);
-    // Visible: in front of the depth image, give or take a tolerance for the surface itself.
-    let visible = |p: [f64; 3]| -> bool {
-        let Some((u, v, z)) = cam.project(p) else { return false };
-        if u < 0.0 || v < 0.0 || u >= w as f64 || v >= h as f64 {
-            return true;
-        }
-        let zb = depth[v as usize * w + u as usize];
-        z <= zb + 0.01 * size + 3.0 * cam.footprint(z)
-    };
+    let visible = |p: [f64; 3]| is_visible(cam, depth, size, p);
     let valid = |g: &GraspMark| {
         jaw_ends(g, opts).is_some_and(|_| norm(sub(g.contacts[1], g.contacts[0])) > 1e-9 * size)
     };
@@ -625,29 +762,7 @@ fn grasp_prims(
                 }
             }
         }
-        let (mut shown, mut hidden) = (Vec::new(), Vec::new());
-        for (p, q) in segs {
-            let (Some(pp), Some(qq)) = (cam.project(p), cam.project(q)) else { continue };
-            let steps = ((pp.0 - qq.0).hypot(pp.1 - qq.1) / 2.0).ceil().clamp(2.0, 4000.0) as usize;
-            let mut run: Vec<(f64, f64)> = Vec::new();
-            let mut run_vis = None;
-            for k in 0..=steps {
-                let x = lerp(p, q, k as f64 / steps as f64);
-                let Some((u, v, _)) = cam.project(x) else { continue };
-                let vis = visible(x);
-                if run_vis.is_some_and(|r| r != vis) {
-                    // Close the run at this sample so the two parts meet.
-                    run.push((u, v));
-                    let done = std::mem::take(&mut run);
-                    if run_vis == Some(true) { shown.push(done) } else { hidden.push(done) }
-                }
-                run_vis = Some(vis);
-                run.push((u, v));
-            }
-            if run.len() >= 2 {
-                if run_vis == Some(true) { shown.push(run) } else { hidden.push(run) }
-            }
-        }
+        let (shown, hidden) = split_by_visibility(cam, &segs, &visible);
         let line = |subpaths, color, width, opacity, dash| {
             Prim::Line(Line { subpaths, color, width, opacity, dash, clip: None, class: "" })
         };
@@ -997,6 +1112,40 @@ pub(crate) mod tests {
         let bvh = RayBvh::new(&mesh);
         let (_, el) = best_view(&bvh, ([0.0; 3], [1.0; 3]), &[], &PictureOptions::default());
         assert!(el >= 50.0, "elevation {el}");
+    }
+
+    #[test]
+    fn hands_are_translucent_boxes_and_absent_hands_change_nothing() {
+        let (v, f) = cube();
+        let base = PictureOptions { legend: false, ..PictureOptions::default() };
+        let g = GraspMark::from_contacts([0.0, 0.5, 0.9], [1.0, 0.5, 0.9], 0.9);
+        let plain = render_picture(&v, &f, std::slice::from_ref(&g), &base).unwrap();
+        let none = PictureOptions { hands: Vec::new(), ..base.clone() };
+        assert_eq!(render_picture(&v, &f, std::slice::from_ref(&g), &none).unwrap(), plain);
+        // A slab of a hand above the cube (z from 1.2 to 1.4), in a frame turned about z.
+        let (c, s) = (0.6f64.cos(), 0.6f64.sin());
+        let hand = HandMark {
+            boxes: vec![([-0.3, -0.2, 0.0], [0.3, 0.2, 0.2])],
+            rotation: [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]],
+            origin: [0.5, 0.5, 1.2],
+        };
+        let opts = PictureOptions { hands: vec![hand.clone()], ..base.clone() };
+        let png = render_picture(&v, &f, std::slice::from_ref(&g), &opts).unwrap();
+        let (w, _, rgb) = decode_rgb(&png);
+        let cam = picture_camera(([0.0; 3], [1.0; 3]), std::slice::from_ref(&g), &opts);
+        // The slab's centre lies over the background: tinted blue, not opaque.
+        let (u, vv, _) = cam.project([0.5, 0.5, 1.3]).unwrap();
+        let p = pixel(&rgb, w, (u, vv));
+        assert!(p[2] > p[0] + 10 && p[0] > 150, "translucent blue over white: {p:?}");
+        // Its corners are framed.
+        for corner in hand.corners(&hand.boxes[0]) {
+            let (u, vv, _) = cam.project(corner).unwrap();
+            assert!(u > 0.0 && vv > 0.0 && u < 640.0 && vv < 480.0, "{corner:?} at {u} {vv}");
+        }
+        // Non-finite hands are skipped, not drawn or framed.
+        let bad = HandMark { origin: [f64::NAN; 3], ..hand };
+        let o = PictureOptions { hands: vec![bad], ..base };
+        assert_eq!(render_picture(&v, &f, std::slice::from_ref(&g), &o).unwrap(), plain);
     }
 
     #[test]
