@@ -6,6 +6,7 @@ mod cluster;
 mod common;
 mod disk_full;
 mod export;
+mod fcl;
 mod first_hour;
 mod gripper;
 mod hostile;

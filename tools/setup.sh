@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Installs what dexnet's tests and demos use besides Rust: the Python readers the tests open
-# exported files with (tools/requirements-test.txt: numpy, pandas, h5py) in .venv, and ONNX
+# exported files with (tools/requirements-test.txt: numpy, pandas, h5py, python-fcl) in .venv, and ONNX
 # Runtime's shared library (the embedding CNN; dexnet loads it at run time) in .ort. Idempotent;
 # run from anywhere. Says what it installs; a second run installs nothing.
 set -euo pipefail
@@ -12,7 +12,7 @@ if [ ! -x .venv/bin/python ]; then
     say "creating .venv with $("$PY" --version 2>&1)"
     "$PY" -m venv .venv || { say "python3 cannot make a venv; on Debian or Ubuntu: sudo apt-get install python3-venv"; exit 1; }
 fi
-if ! .venv/bin/python -c 'import numpy, pandas, h5py' 2>/dev/null; then
+if ! .venv/bin/python -c 'import numpy, pandas, h5py, fcl' 2>/dev/null; then
     say "installing into .venv: $(grep -v '^#' tools/requirements-test.txt | tr '\n' ' ')(about 60 MB)"
 fi
 .venv/bin/python -m pip install -q --disable-pip-version-check -r tools/requirements-test.txt
