@@ -64,6 +64,7 @@ fn main() {
     let Some(mut b) = browser::Browser::launch(1280, 900) else {
         println!("no chromium: apt-get install chromium");
         let _ = child.kill();
+        let _ = child.wait();
         return;
     };
     let url = format!("{base}/object?key={}", key.replace('/', "%2F"));

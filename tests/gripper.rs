@@ -130,7 +130,8 @@ fn a_bad_gripper_file_is_one_sentence_naming_it() {
 /// Runs tools/check_exports.py on `args` with the repository's Python readers, or prints why not.
 fn read_exports(args: &[&str]) -> Option<serde_json::Value> {
     let Some(py) = python_with(&["numpy", "pandas", "h5py"]) else {
-        let msg = "skipping the reader check: no python3 with numpy, pandas and h5py (tools/setup.sh)";
+        let msg =
+            "skipping the reader check: no python3 with numpy, pandas and h5py (tools/setup.sh)";
         assert!(std::env::var_os("CI").is_none(), "{msg}, and CI must run it");
         println!("{msg}");
         return None;
@@ -210,8 +211,7 @@ fn csv_npz_and_show_report_each_grasps_approaches() {
         let o = run_dexnet(&db, &["export", "--format", f, "--out", p.to_str().unwrap()]);
         assert!(o.status.success(), "{}", stderr(&o));
     }
-    let Some(doc) =
-        read_exports(&["--csv", csv.to_str().unwrap(), "--npz", npz.to_str().unwrap()])
+    let Some(doc) = read_exports(&["--csv", csv.to_str().unwrap(), "--npz", npz.to_str().unwrap()])
     else {
         return;
     };
@@ -310,7 +310,9 @@ fn render_draws_the_hand_for_a_real_gripper_only() {
     // The hand is translucent blue: pixels tinted blue (the object is neutral grey, the grasps
     // green to red) appear around the grasps with the Panda only.
     let blue = |px: &[[u8; 3]]| {
-        px.iter().filter(|c| c[2] as i32 >= c[1] as i32 + 6 && c[2] as i32 >= c[0] as i32 + 10).count()
+        px.iter()
+            .filter(|c| c[2] as i32 >= c[1] as i32 + 6 && c[2] as i32 >= c[0] as i32 + 10)
+            .count()
     };
     let (gp, pp) = (png_rgb(&g), png_rgb(&p));
     assert_eq!(gp.len(), pp.len());

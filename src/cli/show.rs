@@ -85,8 +85,7 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         }),
         None => None,
     };
-    let ranked =
-        set.as_ref().map(|s| ranked_grasps(s, approaches.as_ref())).unwrap_or_default();
+    let ranked = set.as_ref().map(|s| ranked_grasps(s, approaches.as_ref())).unwrap_or_default();
     let best_pf = ranked.first().and_then(|g| g["pf"].as_f64());
     let doc = json!({
         "key": o.key,

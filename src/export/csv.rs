@@ -219,8 +219,11 @@ mod tests {
         // With approaches: the best direction, the flag, the count and the fit.
         let text = String::from_utf8(bytes(&testdata::with_approaches())).unwrap();
         // (The first object's category holds a newline: its rows span two lines.)
-        let rows: Vec<&str> =
-            text.lines().skip(1).filter(|l| l.contains(",true,") || l.contains(",false,")).collect();
+        let rows: Vec<&str> = text
+            .lines()
+            .skip(1)
+            .filter(|l| l.contains(",true,") || l.contains(",false,"))
+            .collect();
         assert_eq!(rows.len(), 4);
         assert!(rows[0].ends_with(",0.0,0.6,-0.8,true,12,true"), "{}", rows[0]);
         assert!(rows[1].ends_with(",,,,false,0,false"), "{}", rows[1]);
