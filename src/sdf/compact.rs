@@ -109,18 +109,31 @@ pub fn decode_grid(bytes: &[u8], dim: u32, voxel: f64) -> Result<Vec<f32>, Compa
         return Err(CompactError::Length { found: planes.len(), dim, want: 2 * n });
     }
     let (lo, hi) = planes.split_at(n);
-    // Two passes: the prefix sums along each row (a dependency chain of adds), then the codes'
-    // values, which the compiler vectorises.
-    let mut codes: Vec<i16> = Vec::with_capacity(n);
-    for (l, hi) in lo.chunks_exact(row).zip(hi.chunks_exact(row)) {
-        let mut prev = 0i16;
-        codes.extend(l.iter().zip(hi).map(|(&a, &b)| {
-            prev = prev.wrapping_add(unzigzag(a as u16 | (b as u16) << 8));
-            prev
-        }));
-    }
+    // Rows are independent (each restarts its prefix sum), so slabs of constant i decode in
+    // parallel into their part of the output; the values do not depend on the split. Per row:
+    // the prefix sums (a dependency chain of adds) into a small buffer, then the codes' values,
+    // which the compiler vectorises.
+    use rayon::prelude::*;
     let h = voxel as f32;
-    let out: Vec<f32> = codes.iter().map(|&q| voxels(q) * h).collect();
+    let slab = row * row;
+    let mut out = vec![0f32; n];
+    out.par_chunks_mut(slab).zip(lo.par_chunks(slab).zip(hi.par_chunks(slab))).for_each(
+        |(o, (l, hh))| {
+            let mut codes = vec![0i16; row];
+            for ((orow, lrow), hrow) in
+                o.chunks_exact_mut(row).zip(l.chunks_exact(row)).zip(hh.chunks_exact(row))
+            {
+                let mut prev = 0i16;
+                for ((c, &a), &b) in codes.iter_mut().zip(lrow).zip(hrow) {
+                    prev = prev.wrapping_add(unzigzag(a as u16 | (b as u16) << 8));
+                    *c = prev;
+                }
+                for (x, &q) in orow.iter_mut().zip(&codes) {
+                    *x = voxels(q) * h;
+                }
+            }
+        },
+    );
     Ok(out)
 }
 
