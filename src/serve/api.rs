@@ -93,12 +93,23 @@ impl From<SnapshotError> for Reply {
     }
 }
 
-/// `/api/stats`: `dexnet stats --json`.
+/// `/api/stats`: `dexnet stats --json`, computed once per generation of the file (it reads
+/// every summary: 0.1 to 0.5 s at 5,000 objects).
 pub fn stats(v: &Viewer, s: &Snapshot) -> Result<Reply, Reply> {
-    let st =
-        crate::pipeline::stats::stats(s.read_tx(), false).map_err(|e| fail(&e, status_of(&e)))?;
-    let bytes = std::fs::metadata(v.lease.path()).map(|m| m.len()).unwrap_or(0);
-    let mut doc = st.document(bytes);
+    let generation = s.read_tx().meta().map_err(|e| fail(&e, status_of(&e)))?.generation;
+    let cached = v.stats.lock().unwrap_or_else(PoisonError::into_inner).clone();
+    let mut doc = match cached {
+        Some((g, doc)) if g == generation => doc,
+        _ => {
+            let st = crate::pipeline::stats::stats(s.read_tx(), false)
+                .map_err(|e| fail(&e, status_of(&e)))?;
+            let bytes = std::fs::metadata(v.lease.path()).map(|m| m.len()).unwrap_or(0);
+            let doc = st.document(bytes);
+            *v.stats.lock().unwrap_or_else(PoisonError::into_inner) =
+                Some((generation, doc.clone()));
+            doc
+        }
+    };
     doc["db"] = json!(v.opts.shown);
     doc["release"] = json!(s.release_name());
     Ok(Reply::json(&doc))

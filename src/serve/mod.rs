@@ -73,6 +73,8 @@ pub struct Viewer {
     pub opts: ServeOptions,
     lease: StoreLease,
     rows: api::RowCache,
+    /// The last `/api/stats` document and the generation it describes.
+    stats: std::sync::Mutex<Option<(u64, serde_json::Value)>>,
 }
 
 /// A bound viewer, ready to [`Running::run`].
@@ -90,7 +92,12 @@ impl Viewer {
         {
             return Err(ServeError::Experiment(dir.display().to_string()));
         }
-        let viewer = Viewer { lease: StoreLease::new(&opts.db), opts, rows: Default::default() };
+        let viewer = Viewer {
+            lease: StoreLease::new(&opts.db),
+            opts,
+            rows: Default::default(),
+            stats: Default::default(),
+        };
         {
             let held = viewer.lease.acquire()?;
             Snapshot::begin(held.store(), &viewer.opts.shown, viewer.opts.release.as_deref())?;
