@@ -128,6 +128,13 @@ impl Browser {
                         if buf.last() == Some(&0) {
                             buf.pop();
                         }
+                        // DEXNET_CDP_DEBUG=1 prints every message (for a page that hangs).
+                        if std::env::var_os("DEXNET_CDP_DEBUG").is_some() {
+                            eprintln!(
+                                "cdp: {}",
+                                String::from_utf8_lossy(&buf[..buf.len().min(300)])
+                            );
+                        }
                         if let Ok(v) = serde_json::from_slice::<Value>(&buf)
                             && tx.send(v).is_err()
                         {
@@ -146,6 +153,10 @@ impl Browser {
         b.session = s["sessionId"].as_str().expect("a session id").to_string();
         b.call("Page.enable", json!({}));
         b.call("Runtime.enable", json!({}));
+        // Without the Network domain enabled, this Chromium (156) sometimes leaves a page's
+        // module scripts unexecuted (readyState "interactive" for good) when driven over the
+        // pipe; with it, pages load as they do in a window.
+        b.call("Network.enable", json!({}));
         b.call(
             "Emulation.setDeviceMetricsOverride",
             json!({"width": width, "height": height, "deviceScaleFactor": 1, "mobile": false}),
@@ -210,7 +221,12 @@ impl Browser {
             if truthy {
                 return v;
             }
-            assert!(Instant::now() < deadline, "timed out waiting for {expr}");
+            if Instant::now() >= deadline {
+                let state = self.eval(
+                    "JSON.stringify({href: location.href, state: document.readyState, dexnet: window.__dexnet || null, text: document.body ? document.body.innerText.slice(0, 400) : null})",
+                );
+                panic!("timed out waiting for {expr}; the page: {state}");
+            }
             std::thread::sleep(Duration::from_millis(20));
         }
     }

@@ -152,7 +152,33 @@ fn the_pages_render_in_a_real_browser() {
     );
     assert!(o.status.success(), "{}", stderr(&o));
     let server = Server::start(db, &["--experiment", exp.path().to_str().unwrap()]);
-    let Some(mut b) = browser() else { return };
+    let Some(b) = browser() else { return };
+    // Headless Chromium's renderer occasionally dies or stalls under SwiftShader on a loaded
+    // 2-core machine ("Render process gone"); one fresh browser retries the whole visit, so a
+    // real failure still fails (twice), with the first failure printed.
+    let first = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        visit_pages(b, &server, db, &keys, &ls, exp.path())
+    }));
+    if let Err(e) = first {
+        let why = e
+            .downcast_ref::<String>()
+            .cloned()
+            .or_else(|| e.downcast_ref::<&str>().map(|s| s.to_string()))
+            .unwrap_or_default();
+        eprintln!("serve: the browser visit failed once ({why}); retrying with a fresh browser");
+        let b = browser().expect("the browser started once");
+        visit_pages(b, &server, db, &keys, &ls, exp.path());
+    }
+}
+
+fn visit_pages(
+    mut b: Browser,
+    server: &Server,
+    db: &Path,
+    keys: &[String],
+    ls: &Value,
+    exp: &Path,
+) {
     let shots = screenshot_dir();
 
     // The dataset page: every fixture object in the table, in key order.
@@ -278,7 +304,7 @@ fn the_pages_render_in_a_real_browser() {
         "(() => { const i = [...document.querySelectorAll('#plots img')]; return i.length > 0 && i.every(x => x.complete && x.naturalWidth > 0) && i.length; })()",
         60,
     );
-    let on_disk = std::fs::read_dir(exp.path())
+    let on_disk = std::fs::read_dir(exp)
         .unwrap()
         .filter(|e| {
             let n = e.as_ref().unwrap().file_name().into_string().unwrap();

@@ -208,8 +208,14 @@ impl Running {
     /// Binds the listening socket for `viewer`.
     pub fn bind(viewer: Viewer) -> Result<Running, ServeError> {
         let addr = format!("{}:{}", viewer.opts.bind, viewer.opts.port);
-        let server = tiny_http::Server::http(&addr)
-            .map_err(|e| ServeError::Listen { addr: addr.clone(), reason: e.to_string() })?;
+        let listen = |reason: String| ServeError::Listen { addr: addr.clone(), reason };
+        let target = std::net::ToSocketAddrs::to_socket_addrs(&addr)
+            .map_err(|e| listen(e.to_string()))?
+            .next()
+            .ok_or_else(|| listen("the address resolves to nothing".into()))?;
+        let listener = nodelay_listener(target).map_err(|e| listen(e.to_string()))?;
+        let server =
+            tiny_http::Server::from_listener(listener, None).map_err(|e| listen(e.to_string()))?;
         let addr = server
             .server_addr()
             .to_ip()
@@ -243,6 +249,18 @@ impl Running {
             let _ = w.join();
         }
     }
+}
+
+/// A listening socket with TCP_NODELAY, which the connections it accepts inherit (Linux and
+/// macOS), so that answers leave as tiny_http writes them.
+fn nodelay_listener(addr: SocketAddr) -> std::io::Result<std::net::TcpListener> {
+    use socket2::{Domain, Protocol, Socket, Type};
+    let socket = Socket::new(Domain::for_address(addr), Type::STREAM, Some(Protocol::TCP))?;
+    socket.set_reuse_address(true)?;
+    socket.set_tcp_nodelay(true)?;
+    socket.bind(&addr.into())?;
+    socket.listen(128)?;
+    Ok(socket.into())
 }
 
 fn respond(viewer: &Viewer, req: tiny_http::Request) {
