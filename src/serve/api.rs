@@ -48,18 +48,7 @@ impl RowCache {
         {
             return Ok(rows.clone());
         }
-        let rows: Vec<Row> = s
-            .objects(None)?
-            .into_iter()
-            .map(|r| Row {
-                key: r.record.key,
-                dataset: r.record.dataset,
-                category: r.record.category,
-                stages: r.stages,
-                grasps: r.grasps,
-                best_pf: r.best_pf,
-            })
-            .collect();
+        let rows = self.rows_uncached(s)?;
         let rows = Arc::new(rows);
         *self.inner.lock().unwrap_or_else(PoisonError::into_inner) =
             Some((generation, rows.clone()));
