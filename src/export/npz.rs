@@ -12,7 +12,8 @@
 //! when no approach is free), `collision_free` (N, bool, some approach is free),
 //! `free_approaches` (N, int64, how many of the searched angles are free) and `fits` (N, bool,
 //! the grasp's width is within the gripper's opening); grasps of an object without current
-//! approaches have NaN, false, 0 and false, so the arrays cover every grasp. Frames and conventions are the csv's: canonical object frame, metres, `axis` the
+//! approaches have NaN, false, 0 and false, so the arrays cover every grasp; an export in which no
+//! object has approaches (a release, or a database built without the stage) has none of the four. Frames and conventions are the csv's: canonical object frame, metres, `axis` the
 //! unit closing axis along which jaw 1 closes onto `contacts[:, 0]`, normals unit and pointing
 //! into the object. When any object has an SDF grid: `sdf_<i>` (float32, (d, d, d), indexed
 //! `[i][j][k]` with k fastest, the value at `sdf_origin[i] + voxel_size * (i, j, k)`) for each
@@ -52,6 +53,9 @@ pub struct NpzWriter<W: Write> {
     free_approaches: Vec<i64>,
     fits: Vec<bool>,
     any_sdf: bool,
+    /// Some grasp has current approaches: only then are the approach arrays written, so that
+    /// exports without them (every release) keep the bytes they had before the approach stage.
+    any_approach: bool,
     sdf_origin: Vec<f64>,
     sdf_voxel_size: Vec<f64>,
     embedding_dim: Option<usize>,
@@ -84,6 +88,7 @@ impl<W: Write> NpzWriter<W> {
             free_approaches: Vec::new(),
             fits: Vec::new(),
             any_sdf: false,
+            any_approach: false,
             sdf_origin: Vec::new(),
             sdf_voxel_size: Vec::new(),
             embedding_dim: None,
@@ -168,6 +173,7 @@ impl<W: Write> NpzWriter<W> {
             self.successes.push(g.successes.map_or(-1, i64::from));
             self.samples.push(g.samples.map_or(-1, i64::from));
             self.epsilon.push(g.epsilon.unwrap_or(f64::NAN));
+            self.any_approach |= g.approach.is_some();
             let (direction, free, fits) = super::csv::approach_columns(g);
             self.approach.extend_from_slice(&direction.unwrap_or([f64::NAN; 3]));
             self.collision_free.push(direction.is_some());
@@ -198,10 +204,12 @@ impl<W: Write> NpzWriter<W> {
         zip.add_array("successes.npy", &[n], &self.successes)?;
         zip.add_array("samples.npy", &[n], &self.samples)?;
         zip.add_array("epsilon.npy", &[n], &self.epsilon)?;
-        zip.add_array("approach.npy", &[n, 3], &self.approach)?;
-        zip.add_array("collision_free.npy", &[n], &self.collision_free)?;
-        zip.add_array("free_approaches.npy", &[n], &self.free_approaches)?;
-        zip.add_array("fits.npy", &[n], &self.fits)?;
+        if self.any_approach {
+            zip.add_array("approach.npy", &[n, 3], &self.approach)?;
+            zip.add_array("collision_free.npy", &[n], &self.collision_free)?;
+            zip.add_array("free_approaches.npy", &[n], &self.free_approaches)?;
+            zip.add_array("fits.npy", &[n], &self.fits)?;
+        }
         if self.any_sdf {
             zip.add_array("sdf_origin.npy", &[m, 3], &self.sdf_origin)?;
             zip.add_array("sdf_voxel_size.npy", &[m], &self.sdf_voxel_size)?;
