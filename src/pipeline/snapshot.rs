@@ -565,7 +565,14 @@ impl Snapshot {
             None
         };
         let set = self.grasp_set(key)?;
+        // Approaches count only while they describe these very grasps (as `show` says).
+        let approaches = match &set {
+            Some(set) => self.approaches_for(key, set)?,
+            None => None,
+        };
         Ok(json!({
+            "gripper": approaches.as_ref().map(|a| a.params.gripper.clone()),
+            "approach_angles": approaches.as_ref().map(|a| a.params.angles),
             "key": o.key,
             "dataset": o.dataset,
             "category": o.category,
