@@ -1,10 +1,12 @@
 //! `dexnet show KEY`: one object's metadata, preprocessing and stages.
 
 use std::path::Path;
+use std::sync::Arc;
 
 use serde_json::json;
 
 use super::output::vec3;
+use crate::pipeline::snapshot::Snapshot;
 use crate::records::v2::{ApproachSetRecord, approach_grasps_hash};
 use crate::store::{Access, Store};
 
@@ -57,7 +59,8 @@ pub struct Args {
 
 pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     let store = Store::open(db, Access::Read)?;
-    let r = store.read()?;
+    let snap = Snapshot::begin(Arc::new(store), &db.display().to_string(), None)?;
+    let r = snap.read_tx();
     let o = r.require_object(&args.key)?;
     let stages = r.stages(&o.key)?;
     let s = &o.stats;
@@ -87,41 +90,12 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     };
     let ranked = set.as_ref().map(|s| ranked_grasps(s, approaches.as_ref())).unwrap_or_default();
     let best_pf = ranked.first().and_then(|g| g["pf"].as_f64());
-    let doc = json!({
-        "key": o.key,
-        "dataset": o.dataset,
-        "category": o.category,
-        "split": o.split,
-        "scanned": o.scanned,
-        "source": o.source_path,
-        "format": o.source_format,
-        "content_hash": o.content_hash.iter().map(|b| format!("{b:02x}")).collect::<String>(),
-        "generation": o.generation,
-        "vertices": s.vertices,
-        "faces": s.faces,
-        "watertight": s.watertight,
-        "stages": stages,
-        "bbox": {"min": vec3(&s.bbox_min), "max": vec3(&s.bbox_max)},
-        "area": s.area,
-        "volume": s.volume,
-        "scale": o.scale,
-        "obj_from_file": o.obj_from_file.chunks(4).map(|r| r.to_vec()).collect::<Vec<_>>(),
-        "sdf": sdf,
-        "num_grasps": set.as_ref().map(|s| s.grasps.len()).unwrap_or(0),
-        "grasp_shortfall": set.as_ref().and_then(|s| s.shortfall.clone()),
-        "best_pf": best_pf,
-        "gripper": approaches.as_ref().map(|a| a.params.gripper.clone()),
-        "approach_angles": approaches.as_ref().map(|a| a.params.angles),
-        "grasps": ranked.iter().take(args.top).collect::<Vec<_>>(),
-        "preprocessing": {
-            "source_vertices": s.source_vertices,
-            "source_faces": s.source_faces,
-            "degenerate_faces": s.degenerate_faces,
-            "merged_vertices": s.merged_vertices,
-            "unreferenced_vertices": s.unreferenced_vertices,
-            "flipped_orientation": s.flipped_orientation,
-        },
-    });
+    // The document the Python package and the viewer give, plus what only `show` adds: the
+    // grid's stored size and currency, and the ranked grasps.
+    let mut doc = snap.document(&o.key)?;
+    doc["sdf"] = json!(sdf);
+    doc["best_pf"] = json!(best_pf);
+    doc["grasps"] = json!(ranked.iter().take(args.top).collect::<Vec<_>>());
     if args.json {
         super::output::json(&doc)?;
         return Ok(0);
