@@ -262,3 +262,98 @@ fn experiment_writes_its_tables_and_plots_the_same_for_any_thread_count() {
             && c.join(format!("object-{safe}.svg")).exists()
     );
 }
+
+#[test]
+fn experiment_runs_prior_sets_and_sensitivity_and_stores_the_tuned_update_scale() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = built(dir.path());
+    let base = ["--test", "3", "--validation", "3", "--trials", "2", "--neighbors", "4", "--json"];
+    let run = |extra: &[&str], out: &Path| {
+        let mut args = vec!["experiment", "--out", out.to_str().unwrap()];
+        args.extend_from_slice(&base);
+        args.extend_from_slice(extra);
+        let o = run_dexnet(&db, &args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        json(&o)
+    };
+    // Tuned: every scale scored on the validation objects, the chosen one stored for `plan`.
+    let a = dir.path().join("a");
+    let doc = run(&["--iterations", "40", "--priors", "2,1000", "--bandwidth-scale", "0.1,1"], &a);
+    let tuning = &doc["update_tuning"];
+    let scales: Vec<f64> =
+        tuning["scores"].as_array().unwrap().iter().map(|s| s["scale"].as_f64().unwrap()).collect();
+    assert_eq!(scales, [0.0, 0.0625, 0.125, 0.25, 0.5, 1.0], "{doc}");
+    assert!(scales.contains(&tuning["chosen"].as_f64().unwrap()));
+    assert_eq!(doc["update_scale"], tuning["chosen"]);
+    let names: Vec<&str> =
+        doc["policies"].as_array().unwrap().iter().map(|p| p["policy"].as_str().unwrap()).collect();
+    // 1000 exceeds the prior objects: that curve is `dexnet` itself; a factor of 1 is too.
+    assert_eq!(
+        names,
+        ["uniform", "thompson", "dexnet", "dexnet-bandwidth-x0.1", "dexnet-2-priors"],
+        "{doc}"
+    );
+    let prior = doc["split"]["prior"].as_u64().unwrap();
+    assert_eq!(
+        doc["prior_sets"],
+        serde_json::json!([{"asked": 2, "used": 2}, {"asked": 1000, "used": prior}])
+    );
+    let key = doc["objects"][0]["key"].as_str().unwrap();
+    let plan = json(&run_dexnet(&db, &["plan", key, "--iterations", "10", "--json"]));
+    assert_eq!(plan["update_scale"], doc["update_scale"], "{plan}");
+    // The report and the Fig. 7 pictures of the largest and smallest gains.
+    let md = std::fs::read_to_string(a.join("report.md")).unwrap();
+    for s in ["## Fig. 5", "## Never worse than no priors", "## Figs. 6 and 1", "## Fig. 8"] {
+        assert!(md.contains(s), "report.md lacks {s}:\n{md}");
+    }
+    let pictures = doc["pictures"].as_array().unwrap();
+    assert!(pictures.len() >= 3, "{doc}");
+    for p in pictures {
+        let f = a.join(p["file"].as_str().unwrap());
+        assert_eq!(png_size(&f), (360, 300));
+        assert!(md.contains(p["file"].as_str().unwrap()));
+    }
+    assert_eq!(doc["largest_gain"][0]["key"], {
+        let mut best = (f64::NEG_INFINITY, String::new());
+        for o in doc["objects"].as_array().unwrap() {
+            let g = o["gain_over_ts"].as_f64().unwrap();
+            if g > best.0 {
+                best = (g, o["key"].as_str().unwrap().to_string());
+            }
+        }
+        serde_json::json!(best.1)
+    });
+    // A given scale is used as given; an out-of-range one is refused.
+    let b = run(&["--iterations", "20", "--update-scale", "0.25"], &dir.path().join("b"));
+    assert_eq!(b["update_scale"], 0.25);
+    assert!(b["update_tuning"].is_null());
+    let plan = json(&run_dexnet(&db, &["plan", key, "--iterations", "10", "--json"]));
+    assert_eq!(plan["update_scale"], 0.25);
+    let o = run_dexnet(&db, &["experiment", "--update-scale", "2", "--out", "x"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("--update-scale 2"), "{}", stderr(&o));
+
+    // Fig. 8's uncertainty: candidates relabelled in memory (the file is untouched); more noise,
+    // lower P_F for the best candidates.
+    let before = digest(&db);
+    let fixed = ["--iterations", "20", "--bandwidths", "0.1,10,1", "--update-scale", "1"];
+    let mut best = Vec::new();
+    for u in ["low", "high"] {
+        let mut extra = fixed.to_vec();
+        extra.extend_from_slice(&["--uncertainty", u]);
+        let d = run(&extra, &dir.path().join(u));
+        assert_eq!(d["uncertainty"]["relabelled"], true, "{d}");
+        let b: f64 =
+            d["objects"].as_array().unwrap().iter().map(|o| o["best_pf"].as_f64().unwrap()).sum();
+        best.push(b);
+    }
+    assert!(
+        best[1] < best[0],
+        "best P_F at high uncertainty {} not below low {}",
+        best[1],
+        best[0]
+    );
+    assert_eq!(digest(&db), before, "relabelling changed the database");
+    let o = run_dexnet(&db, &["experiment", "--uncertainty", "medium", "--out", "x"]);
+    assert!(stderr(&o).contains("--uncertainty medium"), "{}", stderr(&o));
+}

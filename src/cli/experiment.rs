@@ -10,8 +10,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
 
-use crate::pipeline::experiment::{self, ExperimentOptions, Variant, iterations_to_reach};
-use crate::pipeline::experiment_report::{self, at};
+use crate::pipeline::experiment::{self, ExperimentOptions, Variant};
+use crate::pipeline::experiment_report;
 use crate::planner::Policy;
 use crate::planner::kernel::Bandwidths;
 use crate::store::{Access, Store};
@@ -45,11 +45,35 @@ pub struct Args {
     /// Test objects to plot on their own.
     #[arg(long, value_name = "KEY")]
     show: Vec<String>,
-    /// Also run two variants: `dexnet-priors-only` (Dex-Net's priors, no sharing of evidence
-    /// between candidates) and `dexnet-within-kernel` (sharing through a second kernel fitted
-    /// for it on the validation objects).
+    /// Also run three variants: `dexnet-priors-only` (Dex-Net's priors, no sharing of evidence
+    /// between candidates), `dexnet-shared-updates` (evidence shared through the prior kernel
+    /// itself: the behaviour before the update scale was tuned) and `dexnet-within-kernel`
+    /// (sharing through a second kernel fitted for it on the validation objects).
     #[arg(long)]
     ablation: bool,
+    /// Nested prior-set sizes (the paper's Fig. 5): one Dex-Net curve per size, with priors
+    /// from the first N prior objects by a stable hash.
+    #[arg(long, value_name = "N,N,...", value_delimiter = ',')]
+    priors: Vec<usize>,
+    /// The Dex-Net policy's update scale: `tune` (choose it on the validation objects by the
+    /// bandit's outcome) or a number in [0, 1] multiplying C_g and C_d of the kernel that shares
+    /// evidence between candidates (1: as widely as the priors, the behaviour before tuning).
+    #[arg(long, default_value = "tune", value_name = "tune|S")]
+    update_scale: String,
+    /// Validation objects and trials per object for `--update-scale tune`.
+    #[arg(long, default_value_t = 50)]
+    tune_objects: usize,
+    #[arg(long, default_value_t = 5)]
+    tune_trials: usize,
+    /// Extra Dex-Net curves with every bandwidth times each factor (the paper's Fig. 8:
+    /// e.g. 0.1,10).
+    #[arg(long, value_name = "S,S,...", value_delimiter = ',')]
+    bandwidth_scale: Vec<f64>,
+    /// Relabel the test objects' candidates (in memory) and sample at another uncertainty:
+    /// `low` (0.0025 m, 0.05 rad, 0.05), `high` (0.01 m, 0.2 rad, 0.2), `default` (the stored
+    /// labels), or three numbers sigma_t,sigma_r,sigma_gamma.
+    #[arg(long, default_value = "default")]
+    uncertainty: String,
     /// Worker threads (default: one per core).
     #[arg(long, short = 'j')]
     jobs: Option<usize>,
@@ -70,6 +94,37 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     if let Some(b) = &bandwidths {
         b.validate()?;
     }
+    let update_scale = match args.update_scale.trim() {
+        "tune" => None,
+        s => match s.parse::<f64>() {
+            Ok(v) if (0.0..=1.0).contains(&v) => Some(v),
+            _ => bail!("--update-scale {s}: give `tune` or a number from 0 to 1"),
+        },
+    };
+    if let Some(x) = args.bandwidth_scale.iter().find(|x| !(x.is_finite() && **x > 0.0)) {
+        bail!("--bandwidth-scale {x}: factors must be positive numbers");
+    }
+    if args.priors.contains(&0) {
+        bail!("--priors: prior-set sizes must be at least 1");
+    }
+    let uncertainty = match experiment::uncertainty_preset(&args.uncertainty) {
+        Some(u) => u,
+        None => {
+            let v: Vec<f64> =
+                args.uncertainty.split(',').filter_map(|x| x.trim().parse().ok()).collect();
+            if v.len() != 3 || v.iter().any(|x| !(x.is_finite() && *x >= 0.0)) {
+                bail!(
+                    "--uncertainty {}: give low, default, high or three non-negative numbers sigma_t,sigma_r,sigma_gamma",
+                    args.uncertainty
+                );
+            }
+            Some(crate::quality::robust::Uncertainty {
+                sigma_translation: v[0],
+                sigma_rotation: v[1],
+                sigma_friction: v[2],
+            })
+        }
+    };
     let opts = ExperimentOptions {
         test: args.test,
         validation: args.validation,
@@ -78,12 +133,25 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         neighbors: args.neighbors,
         seed: args.seed,
         bandwidths,
+        update_scale,
+        tune_objects: args.tune_objects.max(1),
+        tune_trials: args.tune_trials.max(1),
+        uncertainty,
         policies: Policy::ALL
             .into_iter()
             .map(Variant::Plain)
             .chain(args.ablation.then_some(Variant::PriorsOnly))
+            .chain(args.ablation.then_some(Variant::SharedUpdates))
             .chain(args.ablation.then_some(Variant::WithinKernel))
+            .chain(
+                args.bandwidth_scale
+                    .iter()
+                    .filter(|&&x| x != 1.0)
+                    .map(|&x| Variant::bandwidth_scale(x)),
+            )
             .collect(),
+        prior_sizes: args.priors.clone(),
+        pick_at: 100,
     };
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
@@ -108,7 +176,17 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         );
     }
     let t_max = res.iterations;
-    let report = experiment_report::write(&res, &args.out, &args.show)?;
+    let meshes = |key: &str| {
+        let r = store.read().ok()?;
+        let mesh = r.mesh(key).ok()??;
+        let set = r.grasps(key).ok()??;
+        Some(experiment_report::PictureMesh {
+            vertices: mesh.vertices.iter().map(|p| [p.x, p.y, p.z]).collect(),
+            faces: mesh.faces.clone(),
+            contacts: set.grasps.iter().map(|g| g.contacts).collect(),
+        })
+    };
+    let report = experiment_report::write(&res, &args.out, &args.show, &meshes)?;
     for key in &report.unshown {
         eprintln!("dexnet: --show {key}: the object was skipped, so it has no curves");
     }
@@ -132,22 +210,82 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         b.shape,
         if res.fitted.is_some() { " (fitted, stored)" } else { "" }
     );
-    let _ = writeln!(
-        t,
-        "policy              P_F@1   P_F@100  P_F@{t_max:<5} iterations to Thompson's best ({:.3})",
-        ts_best.unwrap_or(f64::NAN)
-    );
-    for (i, p) in res.policies.iter().enumerate() {
-        let reach = ts_best.and_then(|b| iterations_to_reach(&res.mean[i], b));
+    match &res.tuning {
+        Some(tu) => {
+            let _ = writeln!(
+                t,
+                "update scale {} (chosen on {} validation objects x {} trials; scale mean-margin/worst: {})",
+                tu.chosen,
+                tu.objects,
+                tu.trials,
+                tu.scores
+                    .iter()
+                    .map(|s| format!(
+                        "{} {:+.4}/{:.1} SE",
+                        s.scale, s.mean_margin, s.worst_margin_se
+                    ))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
+        }
+        None => {
+            let _ = writeln!(t, "update scale {} (given)", res.update_scale);
+        }
+    }
+    if let Some(u) = res.uncertainty {
         let _ = writeln!(
             t,
-            "{:<18} {:>6.3}  {:>7.3}  {:>8.3}  {}",
-            p.name(),
-            at(&res.mean[i], 1),
-            at(&res.mean[i], 100),
-            at(&res.mean[i], t_max),
-            reach.map_or("not reached".to_string(), |r| r.to_string())
+            "test candidates relabelled at sigma_t {} sigma_r {} sigma_gamma {}",
+            u.sigma_translation, u.sigma_rotation, u.sigma_friction
         );
+    }
+    for (asked, used) in &res.prior_sets {
+        if asked > used {
+            let _ = writeln!(
+                t,
+                "--priors {asked}: only {used} prior objects exist; that curve is `dexnet`"
+            );
+        }
+    }
+    let _ = writeln!(
+        t,
+        "{:<24} P_F@1   P_F@100  P_F@{t_max:<5} min    reaches Thompson's best ({:.3})  settles  speed-up  worst vs TS",
+        "policy",
+        ts_best.unwrap_or(f64::NAN)
+    );
+    for c in experiment_report::curve_summaries(&res) {
+        let _ = writeln!(
+            t,
+            "{:<24} {:>6.3}  {:>7.3}  {:>8.3}  {:>5.3}  {:>30}  {:>7}  {:>8}  {:>8}",
+            c.name,
+            c.at[0],
+            c.at[2],
+            c.at[4],
+            c.min,
+            c.to_ts_best.map_or("not reached".to_string(), |r| r.to_string()),
+            c.settles.map_or("never".to_string(), |r| r.to_string()),
+            c.speedup.map_or("-".to_string(), |v| format!("{v:.2}x")),
+            c.worst_vs_ts_se.map_or("-".to_string(), |v| format!("{v:.1} SE")),
+        );
+    }
+    let ranked = experiment_report::by_gain(&res);
+    for (what, o) in [("largest", ranked.first()), ("smallest", ranked.last())] {
+        if let Some(o) = o {
+            let n = o.neighbors.first();
+            let _ = writeln!(
+                t,
+                "{what} gain over Thompson: {} ({}) {:+.3}; nearest prior {}",
+                o.key,
+                o.category.as_deref().unwrap_or("-"),
+                o.gain.unwrap_or(f64::NAN),
+                n.map_or("none".to_string(), |n| format!(
+                    "{} at {:.3} ({})",
+                    n.0,
+                    n.1,
+                    n.2.as_deref().unwrap_or("-")
+                ))
+            );
+        }
     }
     if let Some(fit) = &res.fitted {
         use crate::planner::fit::Bound;
@@ -170,7 +308,7 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     }
     let _ = writeln!(
         t,
-        "wrote {}/convergence.csv, .svg, .png, objects.csv, objects.svg, .png, summary.json",
+        "wrote {}/report.md, convergence.csv, .svg, .png, objects.csv, objects.svg, .png, summary.json",
         args.out.display()
     );
     super::output::lines(&t)?;

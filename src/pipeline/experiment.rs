@@ -12,34 +12,75 @@ use std::sync::Arc;
 use rayon::prelude::*;
 
 use super::Progress;
+use super::options::object_rng;
 use super::plan::{self, PlanObject, PlanSetupError, run_rngs};
 use super::similar::Similarity;
 use crate::planner::ArmModel;
 use crate::planner::Policy;
 use crate::planner::fit::{FitOptions, ValidationObject, fit_bandwidths};
 use crate::planner::kernel::Bandwidths;
+use crate::quality::robust::{self, RobustParams, Uncertainty};
+use crate::sdf::SdfView;
 use crate::store::{ReadTx, Store};
 
-/// One curve of the study: a policy, or the ablation that keeps Dex-Net's priors from similar
-/// objects but updates each arm on its own (identity kernel among the candidates), which tells
-/// the priors' effect apart from the sharing of evidence between candidates.
+/// One curve of the study: a policy, or a variant of the Dex-Net policy.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Variant {
+    /// Uniform allocation, Thompson sampling, or Dex-Net with every prior object and the update
+    /// scale chosen on the validation objects ([`tune_update_scale`]).
     Plain(Policy),
+    /// Dex-Net's priors from similar objects, each arm updated on its own (update scale 0):
+    /// tells the priors' effect apart from the sharing of evidence between candidates.
     PriorsOnly,
     /// Dex-Net with a second kernel for sharing evidence between one object's candidates,
     /// fitted on the validation objects by predicting half of each object's stored labels from
     /// the other half ([`fit_within`]); priors still use the cross-object kernel.
     WithinKernel,
+    /// Dex-Net as it was before the update scale was tuned: evidence shared through the prior
+    /// kernel itself (update scale 1).
+    SharedUpdates,
+    /// Dex-Net with priors from the first `n` objects of the nested prior sets
+    /// ([`nested_prior_sets`]) only (the paper's Fig. 5 curves by prior-set size).
+    PriorSet(usize),
+    /// Dex-Net with every bandwidth multiplied by a factor (the `f64`'s bits; the paper's Fig. 8
+    /// lower and higher bandwidths).
+    BandwidthScale(u64),
 }
 
 impl Variant {
-    pub fn name(self) -> &'static str {
+    /// The curve's name in every table and plot.
+    pub fn name(self) -> String {
         match self {
-            Variant::Plain(p) => p.name(),
-            Variant::PriorsOnly => "dexnet-priors-only",
-            Variant::WithinKernel => "dexnet-within-kernel",
+            Variant::Plain(p) => p.name().to_string(),
+            Variant::PriorsOnly => "dexnet-priors-only".into(),
+            Variant::WithinKernel => "dexnet-within-kernel".into(),
+            Variant::SharedUpdates => "dexnet-shared-updates".into(),
+            Variant::PriorSet(n) => format!("dexnet-{n}-priors"),
+            Variant::BandwidthScale(b) => format!("dexnet-bandwidth-x{}", f64::from_bits(b)),
         }
+    }
+
+    /// Dex-Net with bandwidths times `scale`.
+    pub fn bandwidth_scale(scale: f64) -> Variant {
+        Variant::BandwidthScale(scale.to_bits())
+    }
+
+    fn uses_dexnet(self) -> bool {
+        !matches!(self, Variant::Plain(Policy::Uniform | Policy::Thompson))
+    }
+}
+
+/// The update scales [`tune_update_scale`] tries (multiples of the fitted `C_g` and `C_d`).
+pub const UPDATE_SCALES: [f64; 6] = [0.0, 0.0625, 0.125, 0.25, 0.5, 1.0];
+
+/// The perturbation levels of the paper's Fig. 8: `(sigma_t, sigma_r, sigma_gamma)`.
+pub fn uncertainty_preset(name: &str) -> Option<Option<Uncertainty>> {
+    let u = |t, r, f| Uncertainty { sigma_translation: t, sigma_rotation: r, sigma_friction: f };
+    match name.trim().to_ascii_lowercase().as_str() {
+        "low" => Some(Some(u(0.0025, 0.05, 0.05))),
+        "high" => Some(Some(u(0.01, 0.2, 0.2))),
+        "default" | "stored" => Some(None),
+        _ => None,
     }
 }
 
@@ -57,7 +98,20 @@ pub struct ExperimentOptions {
     pub seed: u64,
     /// Bandwidths to use instead of fitting them.
     pub bandwidths: Option<Bandwidths>,
+    /// The update scale of the Dex-Net policy; `None`: chosen by [`tune_update_scale`].
+    pub update_scale: Option<f64>,
+    /// Validation objects and trials per object [`tune_update_scale`] runs.
+    pub tune_objects: usize,
+    pub tune_trials: usize,
+    /// The perturbations the test objects' candidates are relabelled at (in memory; the
+    /// database keeps its labels), and the bandit samples at; `None`: the stored labels.
+    pub uncertainty: Option<Uncertainty>,
     pub policies: Vec<Variant>,
+    /// Sizes of the nested prior sets, each run as a `PriorSet` curve beside the policies (a
+    /// size at or above the number of prior objects is the `dexnet` curve itself).
+    pub prior_sizes: Vec<usize>,
+    /// The iteration after which each policy's predicted best grasp is recorded (Fig. 7).
+    pub pick_at: usize,
 }
 
 impl Default for ExperimentOptions {
@@ -70,7 +124,13 @@ impl Default for ExperimentOptions {
             neighbors: 10,
             seed: 0,
             bandwidths: None,
+            update_scale: None,
+            tune_objects: 50,
+            tune_trials: 5,
+            uncertainty: None,
             policies: Policy::ALL.into_iter().map(Variant::Plain).collect(),
+            prior_sizes: Vec::new(),
+            pick_at: 100,
         }
     }
 }
@@ -111,18 +171,74 @@ pub fn split(keys: &[String], test: usize, validation: usize) -> Split {
     s
 }
 
+/// The nested prior sets of the paper's Fig. 5: `prior` ranked by BLAKE3 of
+/// `"dexnet priors v1\0" + key`, and for each size `n` the first `n` (so every smaller set lies
+/// inside every larger one). Returns, per size, the set and its actual size (at most
+/// `prior.len()`).
+pub fn nested_prior_sets(
+    prior: &[String],
+    sizes: &[usize],
+) -> Vec<(std::collections::HashSet<String>, usize)> {
+    let mut ranked: Vec<(blake3::Hash, &String)> = prior
+        .iter()
+        .map(|k| {
+            let mut h = blake3::Hasher::new();
+            h.update(b"dexnet priors v1\0");
+            h.update(k.as_bytes());
+            (h.finalize(), k)
+        })
+        .collect();
+    ranked.sort_by(|a, b| a.0.as_bytes().cmp(b.0.as_bytes()).then(a.1.cmp(b.1)));
+    sizes
+        .iter()
+        .map(|&n| {
+            let n = n.min(ranked.len());
+            (ranked[..n].iter().map(|(_, k)| (*k).clone()).collect(), n)
+        })
+        .collect()
+}
+
 /// One test object's outcome.
 #[derive(Clone, Debug)]
 pub struct ObjectResult {
     pub key: String,
     pub category: Option<String>,
     pub candidates: usize,
+    /// The highest P_F among the candidates (the normalisation).
     pub best_pf: f64,
     /// The prior objects used, nearest first, with their distance and category.
     pub neighbors: Vec<(String, f32, Option<String>)>,
     /// Per policy (in `ExperimentOptions::policies` order), the mean normalised P_F over trials
     /// after each iteration.
     pub curves: Vec<Vec<f64>>,
+    /// Per policy, the candidate (index into the object's grasps) its first trial predicts as
+    /// best after `pick_at` iterations, with that candidate's P_F (Fig. 7).
+    pub picks: Vec<(usize, f64)>,
+    /// Dex-Net's gain over Thompson sampling: the mean, over log-spaced iterations, of the
+    /// difference of their curves (`None` unless both ran).
+    pub gain: Option<f64>,
+}
+
+/// One update scale tried by [`tune_update_scale`], scored on the validation objects.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ScaleScore {
+    pub scale: f64,
+    /// Mean over log-spaced iterations of Dex-Net's curve minus Thompson sampling's.
+    pub mean_margin: f64,
+    /// The smallest margin over all iterations, in units of Thompson's standard error there
+    /// (at least -1 is the "never worse than no priors" requirement).
+    pub worst_margin_se: f64,
+    /// The margin after the last iteration.
+    pub final_margin: f64,
+}
+
+/// How the update scale was chosen.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Tuning {
+    pub objects: usize,
+    pub trials: usize,
+    pub scores: Vec<ScaleScore>,
+    pub chosen: f64,
 }
 
 /// The whole study.
@@ -134,9 +250,18 @@ pub struct ExperimentResult {
     pub fitted: Option<crate::planner::fit::Fit>,
     /// The within-object bandwidths, when the `WithinKernel` variant ran.
     pub within: Option<crate::planner::fit::Fit>,
+    /// The Dex-Net policy's update scale, and how it was chosen (`None`: given).
+    pub update_scale: f64,
+    pub tuning: Option<Tuning>,
+    /// The perturbations the test candidates were relabelled at (`None`: stored labels).
+    pub uncertainty: Option<Uncertainty>,
     pub policies: Vec<Variant>,
+    /// Per `PriorSet` variant: the size asked for and the size used.
+    pub prior_sets: Vec<(usize, usize)>,
     pub iterations: usize,
     pub trials: usize,
+    pub neighbors: usize,
+    pub pick_at: usize,
     /// Per policy: mean normalised P_F after each iteration, over every test object and trial.
     pub mean: Vec<Vec<f64>>,
     /// Per policy: its standard error (sample standard deviation over runs / sqrt(runs)).
@@ -166,49 +291,58 @@ fn load(r: &ReadTx, sim: &Similarity, key: &str) -> Result<PlanObject, PlanSetup
     plan::load_object(r, key, sim.embedding_of(key).map(<[f32]>::to_vec).unwrap_or_default())
 }
 
-/// Fits the bandwidths on the validation objects and stores them in the database.
-pub fn fit_and_store(
+/// Fits the bandwidths on the validation objects (priors from the prior objects only).
+pub fn fit(
     store: &Store,
     split: &Split,
     neighbors: usize,
     progress: &dyn Progress,
 ) -> Result<crate::planner::fit::Fit, PlanSetupError> {
-    let fit = {
-        let r = store.read()?;
-        let sim = Similarity::load(&r, &store.path().display().to_string()).map_err(query_error)?;
-        let prior: std::collections::HashSet<&str> =
-            split.prior.iter().map(String::as_str).collect();
-        let mut objects = Vec::new();
-        progress.start("fitting", split.validation.len() as u64);
-        for key in &split.validation {
-            progress.advance(1);
-            let obj = load(&r, &sim, key)?;
-            let Some(counts) = obj.counts.clone() else { continue };
-            let priors =
-                plan::priors(&r, &sim, &obj.features.embedding, neighbors, Some(key), &|k| {
-                    prior.contains(k)
-                })?;
-            objects.push(ValidationObject {
-                features: obj.features,
-                counts,
-                priors: priors.into_iter().map(|p| p.2).collect(),
-            });
-        }
-        let fit = fit_bandwidths(&objects, &FitOptions::default());
-        progress.finish();
-        fit?
-    };
+    let r = store.read()?;
+    let sim = Similarity::load(&r, &store.path().display().to_string()).map_err(query_error)?;
+    let prior: std::collections::HashSet<&str> = split.prior.iter().map(String::as_str).collect();
+    let mut objects = Vec::new();
+    progress.start("fitting", split.validation.len() as u64);
+    for key in &split.validation {
+        progress.advance(1);
+        let obj = load(&r, &sim, key)?;
+        let Some(counts) = obj.counts.clone() else { continue };
+        let priors = plan::priors(&r, &sim, &obj.features.embedding, neighbors, Some(key), &|k| {
+            prior.contains(k)
+        })?;
+        objects.push(ValidationObject {
+            features: obj.features,
+            counts,
+            priors: priors.into_iter().map(|p| p.2).collect(),
+        });
+    }
+    let fit = fit_bandwidths(&objects, &FitOptions::default());
+    progress.finish();
+    Ok(fit?)
+}
+
+/// Stores the fitted bandwidths and the update scale: `dexnet plan`'s defaults from now on.
+pub fn store_fit(
+    store: &Store,
+    fit: &crate::planner::fit::Fit,
+    update_scale: f64,
+    tuned: bool,
+    split: &Split,
+    neighbors: usize,
+) -> Result<(), PlanSetupError> {
     let b = fit.bandwidths;
     let doc = serde_json::json!({
         "grasp": b.grasp, "gradient": b.gradient, "shape": b.shape,
         "log_likelihood": fit.log_likelihood,
         "validation_objects": split.validation.len(),
         "neighbors": neighbors,
+        "update_scale": update_scale,
+        "update_scale_chosen_by": if tuned { "the bandit's outcome on the validation objects" } else { "given" },
     });
     let mut tx = store.write()?;
     tx.set_meta_str(plan::BANDWIDTHS_KEY, &doc.to_string())?;
     tx.commit()?;
-    Ok(fit)
+    Ok(())
 }
 
 fn query_error(e: super::similar::QueryError) -> PlanSetupError {
@@ -279,6 +413,236 @@ pub fn fit_within(
     Ok(fit_bandwidths(&objects, &FitOptions::default())?)
 }
 
+/// 1-based iterations spaced evenly in log(t) from 1 to `t_max` (at most 50, distinct): the
+/// grid the gains and margins average over, so early and late iterations weigh as they do on
+/// the log-scaled plots.
+pub fn log_grid(t_max: usize) -> Vec<usize> {
+    let mut out: Vec<usize> = (0..50)
+        .map(|i| ((t_max.max(1) as f64).powf(i as f64 / 49.0)).round() as usize)
+        .map(|t| t.clamp(1, t_max.max(1)))
+        .collect();
+    out.dedup();
+    out
+}
+
+fn mean_on_grid(diff: impl Fn(usize) -> f64, grid: &[usize]) -> f64 {
+    grid.iter().map(|&t| diff(t - 1)).sum::<f64>() / grid.len().max(1) as f64
+}
+
+/// A test or validation object ready to run: its planning inputs, the P_F values its
+/// normalised curves are measured against, and the sampling parameters.
+struct Prepared {
+    obj: PlanObject,
+    pf: Vec<f64>,
+    best_pf: f64,
+    params: RobustParams,
+}
+
+/// Loads `key` and, when `uncertainty` is given, relabels its candidates at that uncertainty
+/// (the stored number of samples per grasp, on streams of their own). `Ok(Err(why))`: the
+/// object cannot be run.
+fn prepare(
+    r: &ReadTx,
+    sim: &Similarity,
+    key: &str,
+    view: &SdfView<'_, [f32]>,
+    uncertainty: Option<Uncertainty>,
+    seed: u64,
+) -> Result<Result<Prepared, String>, PlanSetupError> {
+    let obj = load(r, sim, key)?;
+    let torque = obj.quality.as_ref().map_or(1.0, |q| q.torque_scale);
+    let mut params =
+        plan::robust_params(obj.quality.as_ref(), torque, crate::grasp::Gripper::default());
+    let pf = match uncertainty {
+        None => obj.pf().unwrap_or_default(),
+        Some(u) => {
+            params.uncertainty = u;
+            let samples = obj.quality.as_ref().map_or(500, |q| q.samples.max(1)) as usize;
+            let p = RobustParams { samples, ..params };
+            obj.grasps
+                .par_iter()
+                .map(|g| {
+                    let grasp = crate::grasp::Grasp {
+                        center: crate::math::Point3::from(g.center),
+                        axis: crate::math::Vector3::from(g.axis),
+                    };
+                    let mut rng =
+                        object_rng(seed, &obj.content_hash, "experiment/relabel", u64::from(g.id));
+                    let (z, n) = robust::robust_closure(view, &grasp, &p, &mut rng);
+                    z as f64 / n.max(1) as f64
+                })
+                .collect()
+        }
+    };
+    let best_pf = pf.iter().copied().fold(0.0, f64::max);
+    if pf.is_empty() || best_pf.is_nan() || best_pf <= 0.0 {
+        return Ok(Err("no candidate has a positive P_F".to_string()));
+    }
+    Ok(Ok(Prepared { obj, pf, best_pf, params }))
+}
+
+/// One run to make: a name for its random streams, the policy and its model.
+struct Task {
+    trial: usize,
+    slot: usize,
+    stream: String,
+    policy: Policy,
+    model: Arc<ArmModel>,
+}
+
+/// Runs every task on `view` in parallel; returns each run's normalised curve and the arm it
+/// predicts best after `pick_at` iterations.
+fn run_tasks(
+    view: &SdfView<'_, [f32]>,
+    p: &Prepared,
+    tasks: &[Task],
+    seed: u64,
+    t_max: usize,
+    pick_at: usize,
+) -> Vec<(Vec<f64>, usize)> {
+    tasks
+        .par_iter()
+        .map(|task| {
+            let (choices, samples) = run_rngs(seed, &p.obj.content_hash, &task.stream);
+            let mut reward = plan::ClosureReward::new(view, &p.obj.grasps, p.params, samples);
+            let mut curve = Vec::with_capacity(t_max);
+            let mut pick = 0;
+            plan::run_plan(
+                task.policy,
+                task.model.clone(),
+                choices,
+                &mut reward,
+                t_max,
+                |t, pl| {
+                    let best = pl.best().arm;
+                    curve.push(p.pf[best] / p.best_pf);
+                    if t + 1 == pick_at.clamp(1, t_max) {
+                        pick = best;
+                    }
+                },
+            );
+            (curve, pick)
+        })
+        .collect()
+}
+
+/// Chooses the Dex-Net policy's update scale by the bandit's own outcome on validation
+/// objects: on each of (at most) `tune_objects` validation objects, with priors from the prior
+/// objects and the given bandwidths, runs Thompson sampling and Dex-Net at every scale of
+/// [`UPDATE_SCALES`] for `tune_trials` trials. A scale qualifies when its mean curve never falls
+/// more than one of Thompson's standard errors below Thompson's; of those, the one with the
+/// largest mean margin over log-spaced iterations wins (none qualifies: the smallest worst
+/// margin). The test objects are never looked at.
+pub fn tune_update_scale(
+    store: &Store,
+    split: &Split,
+    bw: &Bandwidths,
+    opts: &ExperimentOptions,
+    progress: &dyn Progress,
+) -> Result<Tuning, PlanSetupError> {
+    let r = store.read()?;
+    let sim = Similarity::load(&r, &store.path().display().to_string()).map_err(query_error)?;
+    let prior: std::collections::HashSet<&str> = split.prior.iter().map(String::as_str).collect();
+    let sdfs = r.sdfs()?;
+    let t_max = opts.iterations;
+    let trials = opts.tune_trials.max(1);
+    let ns = UPDATE_SCALES.len();
+    // Slot 0 is Thompson sampling, slot 1 + i scale i.
+    let mut sum = vec![vec![0.0f64; t_max]; ns + 1];
+    let mut sum_sq = vec![0.0f64; t_max];
+    let mut runs = 0usize;
+    let mut objects = 0usize;
+    let chosen_keys: Vec<&String> = split.validation.iter().take(opts.tune_objects).collect();
+    progress.start("tuning updates", chosen_keys.len() as u64);
+    for key in chosen_keys {
+        progress.advance(1);
+        let Some(guard) = sdfs.get(key)? else { continue };
+        let grid = guard.grid()?;
+        let view = &grid.view();
+        let p = match prepare(&r, &sim, key, view, None, opts.seed)? {
+            Ok(p) => p,
+            Err(_) => continue,
+        };
+        let priors =
+            plan::priors(&r, &sim, &p.obj.features.embedding, opts.neighbors, Some(key), &|k| {
+                prior.contains(k)
+            })?;
+        let prior_objects: Vec<_> = priors.into_iter().map(|x| x.2).collect();
+        let independent = Arc::new(ArmModel::independent(p.obj.grasps.len())?);
+        let mut tasks = Vec::new();
+        let mut models = vec![independent];
+        for &s in &UPDATE_SCALES {
+            models.push(Arc::new(ArmModel::from_features_scaled(
+                &p.obj.features,
+                &prior_objects,
+                bw,
+                s,
+            )?));
+        }
+        for trial in 0..trials {
+            for (slot, model) in models.iter().enumerate() {
+                let (policy, stream) = if slot == 0 {
+                    (Policy::Thompson, format!("tune/thompson/{trial}"))
+                } else {
+                    (Policy::Dexnet, format!("tune/dexnet-{}/{trial}", UPDATE_SCALES[slot - 1]))
+                };
+                tasks.push(Task { trial, slot, stream, policy, model: model.clone() });
+            }
+        }
+        let out = run_tasks(view, &p, &tasks, opts.seed, t_max, 1);
+        for (task, (curve, _)) in tasks.iter().zip(&out) {
+            for (t, &v) in curve.iter().enumerate() {
+                sum[task.slot][t] += v;
+                if task.slot == 0 {
+                    sum_sq[t] += v * v;
+                }
+            }
+        }
+        runs += trials;
+        objects += 1;
+    }
+    progress.finish();
+    if objects == 0 {
+        return Err(PlanSetupError::Plan(crate::planner::PlanError::NoValidationData));
+    }
+    let n = runs as f64;
+    let ts: Vec<f64> = sum[0].iter().map(|x| x / n).collect();
+    let ts_se: Vec<f64> = sum[0]
+        .iter()
+        .zip(&sum_sq)
+        .map(|(s, q)| {
+            if runs < 2 {
+                return 0.0;
+            }
+            let m = s / n;
+            (((q - n * m * m) / (n - 1.0)).max(0.0) / n).sqrt()
+        })
+        .collect();
+    let grid = log_grid(t_max);
+    let scores: Vec<ScaleScore> = UPDATE_SCALES
+        .iter()
+        .enumerate()
+        .map(|(i, &scale)| {
+            let m: Vec<f64> = sum[i + 1].iter().map(|x| x / n).collect();
+            let worst = (0..t_max)
+                .map(|t| (m[t] - ts[t]) / ts_se[t].max(1e-9))
+                .fold(f64::INFINITY, f64::min);
+            ScaleScore {
+                scale,
+                mean_margin: mean_on_grid(|t| m[t] - ts[t], &grid),
+                worst_margin_se: worst,
+                final_margin: m[t_max - 1] - ts[t_max - 1],
+            }
+        })
+        .collect();
+    let qualifying = scores.iter().filter(|s| s.worst_margin_se >= -1.0);
+    let best = qualifying
+        .max_by(|a, b| a.mean_margin.total_cmp(&b.mean_margin))
+        .or_else(|| scores.iter().max_by(|a, b| a.worst_margin_se.total_cmp(&b.worst_margin_se)))
+        .map_or(1.0, |s| s.scale);
+    Ok(Tuning { objects, trials, scores, chosen: best })
+}
+
 /// Runs the study. `store` must be writable when the bandwidths are to be fitted.
 pub fn run(
     store: &Store,
@@ -290,21 +654,45 @@ pub fn run(
     let (bandwidths, fitted) = match opts.bandwidths {
         Some(b) => (b, None),
         None => {
-            let fit = fit_and_store(store, &split, opts.neighbors, progress)?;
-            (fit.bandwidths, Some(fit))
+            let f = fit(store, &split, opts.neighbors, progress)?;
+            (f.bandwidths, Some(f))
         }
     };
     bandwidths.validate()?;
+    let tuning = match opts.update_scale {
+        Some(_) => None,
+        None => Some(tune_update_scale(store, &split, &bandwidths, opts, progress)?),
+    };
+    let update_scale = opts.update_scale.or(tuning.as_ref().map(|t| t.chosen)).unwrap_or(1.0);
+    if !(0.0..=1.0).contains(&update_scale) {
+        return Err(crate::planner::PlanError::BadUpdateScale(update_scale).into());
+    }
+    if let Some(f) = &fitted {
+        store_fit(store, f, update_scale, tuning.is_some(), &split, opts.neighbors)?;
+    }
     let within = if opts.policies.contains(&Variant::WithinKernel) {
         Some(fit_within(store, &split)?)
     } else {
         None
     };
+    // The policies, with a PriorSet curve for each size smaller than the whole prior set.
+    let prior_sizes = &opts.prior_sizes;
+    let sets = nested_prior_sets(&split.prior, prior_sizes);
+    let mut policies = opts.policies.clone();
+    let mut set_of = std::collections::HashMap::new();
+    let mut prior_sets = Vec::new();
+    for (&asked, (set, used)) in prior_sizes.iter().zip(sets) {
+        prior_sets.push((asked, used));
+        if used < split.prior.len() && !set_of.contains_key(&used) {
+            policies.push(Variant::PriorSet(used));
+            set_of.insert(used, set);
+        }
+    }
     let r = store.read()?;
     let sim = Similarity::load(&r, &store.path().display().to_string()).map_err(query_error)?;
     let prior: std::collections::HashSet<&str> = split.prior.iter().map(String::as_str).collect();
     let sdfs = r.sdfs()?;
-    let np = opts.policies.len();
+    let np = policies.len();
     let t_max = opts.iterations;
     // Sums over runs per policy and iteration, gathered object by object in split order.
     let mut sum = vec![vec![0.0f64; t_max]; np];
@@ -312,100 +700,125 @@ pub fn run(
     let mut runs = 0usize;
     let mut objects = Vec::new();
     let mut skipped = Vec::new();
+    let ti = policies.iter().position(|&p| p == Variant::Plain(Policy::Thompson));
+    let di = policies.iter().position(|&p| p == Variant::Plain(Policy::Dexnet));
+    let grid = log_grid(t_max);
     progress.start("experiment", split.test.len() as u64);
     for key in &split.test {
-        let obj = load(&r, &sim, key)?;
-        let pf = obj.pf().unwrap_or_default();
-        let best_pf = pf.iter().copied().fold(0.0, f64::max);
-        if best_pf.is_nan() || best_pf <= 0.0 {
-            skipped.push((key.clone(), "no candidate has a positive stored P_F".to_string()));
-            progress.advance(1);
-            continue;
-        }
+        progress.advance(1);
         let Some(guard) = sdfs.get(key)? else {
             skipped.push((key.clone(), "no sdf".to_string()));
-            progress.advance(1);
             continue;
         };
-        let grid = guard.grid()?;
-        let view = grid.view();
-        let priors =
-            plan::priors(&r, &sim, &obj.features.embedding, opts.neighbors, Some(key), &|k| {
-                prior.contains(k)
-            })?;
+        let grid_values = guard.grid()?;
+        let view = &grid_values.view();
+        let p = match prepare(&r, &sim, key, view, opts.uncertainty, opts.seed)? {
+            Ok(p) => p,
+            Err(why) => {
+                skipped.push((key.clone(), why));
+                continue;
+            }
+        };
+        let features = &p.obj.features;
+        let priors_where = |allow: &dyn Fn(&str) -> bool| {
+            plan::priors(&r, &sim, &features.embedding, opts.neighbors, Some(key), allow)
+        };
+        let priors = priors_where(&|k| prior.contains(k))?;
         let neighbors: Vec<(String, f32, Option<String>)> = priors
             .iter()
             .map(|(k, d, _)| (k.clone(), *d, r.object(k).ok().flatten().and_then(|o| o.category)))
             .collect();
         let prior_objects: Vec<_> = priors.into_iter().map(|p| p.2).collect();
-        let correlated =
-            Arc::new(ArmModel::from_features(&obj.features, &prior_objects, &bandwidths)?);
-        let independent = Arc::new(ArmModel::independent(obj.grasps.len())?);
-        let priors_only = if opts.policies.contains(&Variant::PriorsOnly) {
-            let k = obj.grasps.len();
-            let (a, b): (Vec<f64>, Vec<f64>) =
-                (0..k).map(|l| correlated.prior(l).unwrap_or((1.0, 1.0))).unzip();
-            Arc::new(ArmModel::new(crate::planner::kernel::KernelMatrix::identity(k), a, b)?)
-        } else {
-            independent.clone()
+        let independent = Arc::new(ArmModel::independent(p.obj.grasps.len())?);
+        let dexnet = |bw: &Bandwidths, pri: &[crate::planner::PriorObject], s: f64| {
+            ArmModel::from_features_scaled(features, pri, bw, s).map(Arc::new)
         };
-        let within_model = match &within {
-            Some(w) => {
-                let k = obj.grasps.len();
-                let (a, b): (Vec<f64>, Vec<f64>) =
-                    (0..k).map(|l| correlated.prior(l).unwrap_or((1.0, 1.0))).unzip();
-                let kk = crate::planner::kernel::candidate_kernel(&obj.features, &w.bandwidths)?;
-                Arc::new(ArmModel::new(kk, a, b)?)
-            }
-            None => independent.clone(),
-        };
-        let torque = obj.quality.as_ref().map_or(1.0, |q| q.torque_scale);
-        let params =
-            plan::robust_params(obj.quality.as_ref(), torque, crate::grasp::Gripper::default());
+        let mut models = Vec::with_capacity(np);
+        for &v in &policies {
+            let m = match v {
+                Variant::Plain(Policy::Dexnet) => {
+                    dexnet(&bandwidths, &prior_objects, update_scale)?
+                }
+                Variant::Plain(_) => independent.clone(),
+                Variant::PriorsOnly => dexnet(&bandwidths, &prior_objects, 0.0)?,
+                Variant::SharedUpdates => dexnet(&bandwidths, &prior_objects, 1.0)?,
+                Variant::WithinKernel => {
+                    let full = dexnet(&bandwidths, &prior_objects, 0.0)?;
+                    let k = p.obj.grasps.len();
+                    let (a, b): (Vec<f64>, Vec<f64>) =
+                        (0..k).map(|l| full.prior(l).unwrap_or((1.0, 1.0))).unzip();
+                    let w = within.as_ref().map_or(bandwidths, |w| w.bandwidths);
+                    let kk = crate::planner::kernel::candidate_kernel(features, &w)?;
+                    Arc::new(ArmModel::new(kk, a, b)?)
+                }
+                Variant::PriorSet(n) => {
+                    let set = &set_of[&n];
+                    let pri = priors_where(&|k| set.contains(k))?;
+                    let pri: Vec<_> = pri.into_iter().map(|x| x.2).collect();
+                    dexnet(&bandwidths, &pri, update_scale)?
+                }
+                Variant::BandwidthScale(bits) => {
+                    let x = f64::from_bits(bits);
+                    let bw = Bandwidths {
+                        grasp: bandwidths.grasp * x,
+                        gradient: bandwidths.gradient * x,
+                        shape: bandwidths.shape * x,
+                    };
+                    dexnet(&bw, &prior_objects, update_scale)?
+                }
+            };
+            models.push(m);
+        }
         // Every (trial, policy) run in parallel; each returns its normalised curve.
-        let tasks: Vec<(usize, usize)> =
-            (0..opts.trials).flat_map(|t| (0..np).map(move |p| (t, p))).collect();
-        let curves: Vec<Vec<f64>> = tasks
-            .par_iter()
-            .map(|&(trial, pi)| {
-                let variant = opts.policies[pi];
-                let (policy, model) = match variant {
-                    Variant::Plain(Policy::Dexnet) => (Policy::Dexnet, correlated.clone()),
-                    Variant::Plain(p) => (p, independent.clone()),
-                    Variant::PriorsOnly => (Policy::Dexnet, priors_only.clone()),
-                    Variant::WithinKernel => (Policy::Dexnet, within_model.clone()),
-                };
-                let (choices, samples) = run_rngs(
-                    opts.seed,
-                    &obj.content_hash,
-                    &format!("experiment/{}/{trial}", variant.name()),
-                );
-                let mut reward = plan::ClosureReward::new(&view, &obj.grasps, params, samples);
-                let mut curve = Vec::with_capacity(t_max);
-                plan::run_plan(policy, model, choices, &mut reward, t_max, |_, p| {
-                    curve.push(pf[p.best().arm] / best_pf);
+        let mut tasks = Vec::with_capacity(opts.trials * np);
+        for trial in 0..opts.trials {
+            for (slot, &v) in policies.iter().enumerate() {
+                tasks.push(Task {
+                    trial,
+                    slot,
+                    stream: format!("experiment/{}/{trial}", v.name()),
+                    policy: if v.uses_dexnet() {
+                        Policy::Dexnet
+                    } else if v == Variant::Plain(Policy::Uniform) {
+                        Policy::Uniform
+                    } else {
+                        Policy::Thompson
+                    },
+                    model: models[slot].clone(),
                 });
-                curve
-            })
-            .collect();
+            }
+        }
+        let out = run_tasks(view, &p, &tasks, opts.seed, t_max, opts.pick_at);
         let mut per_policy = vec![vec![0.0f64; t_max]; np];
-        for (&(_, pi), c) in tasks.iter().zip(&curves) {
+        let mut picks = vec![(0usize, 0.0f64); np];
+        for (task, (c, pick)) in tasks.iter().zip(&out) {
+            let pi = task.slot;
             for (t, &v) in c.iter().enumerate() {
                 sum[pi][t] += v;
                 sum_sq[pi][t] += v * v;
                 per_policy[pi][t] += v / opts.trials as f64;
             }
+            if task.trial == 0 {
+                picks[pi] = (*pick, p.pf[*pick]);
+            }
         }
         runs += opts.trials;
+        let gain = match (ti, di) {
+            (Some(ti), Some(di)) => {
+                Some(mean_on_grid(|t| per_policy[di][t] - per_policy[ti][t], &grid))
+            }
+            _ => None,
+        };
         objects.push(ObjectResult {
             key: key.clone(),
-            category: obj.category.clone(),
-            candidates: obj.grasps.len(),
-            best_pf,
+            category: p.obj.category.clone(),
+            candidates: p.obj.grasps.len(),
+            best_pf: p.best_pf,
             neighbors,
             curves: per_policy,
+            picks,
+            gain,
         });
-        progress.advance(1);
     }
     progress.finish();
     let n = runs.max(1) as f64;
@@ -432,9 +845,15 @@ pub fn run(
         bandwidths,
         fitted,
         within,
-        policies: opts.policies.clone(),
+        update_scale,
+        tuning,
+        uncertainty: opts.uncertainty,
+        policies,
+        prior_sets,
         iterations: t_max,
         trials: opts.trials,
+        neighbors: opts.neighbors,
+        pick_at: opts.pick_at.clamp(1, t_max.max(1)),
         mean,
         stderr,
         objects,
@@ -472,6 +891,44 @@ mod tests {
         let s2 = split(&more, 5, 10);
         let kept = s.test.iter().filter(|k| s2.test.contains(k)).count();
         assert!(kept >= 4, "{kept}");
+    }
+
+    #[test]
+    fn prior_sets_are_nested_and_stable() {
+        let keys: Vec<String> = (0..200).map(|i| format!("corpus/{i}")).collect();
+        let sets = nested_prior_sets(&keys, &[10, 50, 500]);
+        assert_eq!(sets.iter().map(|s| s.1).collect::<Vec<_>>(), [10, 50, 200]);
+        assert!(sets[0].0.is_subset(&sets[1].0) && sets[1].0.is_subset(&sets[2].0));
+        let mut rev = keys.clone();
+        rev.reverse();
+        assert_eq!(nested_prior_sets(&rev, &[10])[0].0, sets[0].0);
+        // Not simply the first keys in order.
+        assert_ne!(sets[0].0, keys[..10].iter().cloned().collect::<std::collections::HashSet<_>>());
+    }
+
+    #[test]
+    fn the_log_grid_spans_the_run() {
+        let g = log_grid(2000);
+        assert_eq!((g[0], *g.last().unwrap()), (1, 2000));
+        assert!(g.windows(2).all(|w| w[0] < w[1]));
+        assert_eq!(log_grid(1), [1]);
+        assert_eq!(log_grid(3), [1, 2, 3]);
+    }
+
+    #[test]
+    fn uncertainty_presets_are_the_papers() {
+        let low = uncertainty_preset("LOW").unwrap().unwrap();
+        assert_eq!(
+            (low.sigma_translation, low.sigma_rotation, low.sigma_friction),
+            (0.0025, 0.05, 0.05)
+        );
+        let high = uncertainty_preset("high").unwrap().unwrap();
+        assert_eq!(
+            (high.sigma_translation, high.sigma_rotation, high.sigma_friction),
+            (0.01, 0.2, 0.2)
+        );
+        assert_eq!(uncertainty_preset("default"), Some(None));
+        assert_eq!(uncertainty_preset("medium"), None);
     }
 
     #[test]

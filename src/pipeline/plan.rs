@@ -204,6 +204,27 @@ pub fn stored_bandwidths(r: &ReadTx) -> Result<Option<Bandwidths>, PlanSetupErro
     Ok(Some(bw))
 }
 
+/// The stored update scale (`ArmModel::from_features_scaled`): the one `dexnet experiment` chose
+/// on its validation objects, or 1 (evidence shared through the prior kernel itself, the
+/// behaviour before the scale was tuned) when none is stored.
+pub fn stored_update_scale(r: &ReadTx) -> Result<f64, PlanSetupError> {
+    let Some(text) = r.meta_str(BANDWIDTHS_KEY)? else { return Ok(1.0) };
+    let v: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| PlanSetupError::Bandwidths(e.to_string()))?;
+    match v.get("update_scale") {
+        None | Some(serde_json::Value::Null) => Ok(1.0),
+        Some(x) => {
+            let s = x.as_f64().ok_or_else(|| {
+                PlanSetupError::Bandwidths("update_scale is not a number".to_string())
+            })?;
+            if !(0.0..=1.0).contains(&s) {
+                return Err(PlanSetupError::Plan(PlanError::BadUpdateScale(s)));
+            }
+            Ok(s)
+        }
+    }
+}
+
 /// The quality stage's sampling parameters, rebuilt from a stored label set (or the defaults
 /// of a build when the object is not labelled).
 pub fn robust_params(
@@ -339,6 +360,8 @@ pub struct PlanResult {
     /// The prior objects used, nearest first, with their distance.
     pub neighbors: Vec<(String, f32)>,
     pub bandwidths: Bandwidths,
+    /// The update scale of the Dex-Net policy ([`stored_update_scale`]).
+    pub update_scale: f64,
     /// Wall time of the bandit itself.
     pub seconds: f64,
     /// The convergence curve: the arm the planner would choose (best 75% lower confidence
@@ -456,6 +479,7 @@ pub fn plan(
         None => stored_bandwidths(r)?.unwrap_or_default(),
     };
     bandwidths.validate()?;
+    let update_scale = stored_update_scale(r)?;
     let needs_priors = req.policy == Policy::Dexnet && req.neighbors > 0;
 
     // The object: stored, or computed in memory.
@@ -517,7 +541,7 @@ pub fn plan(
     };
     let model = if req.policy == Policy::Dexnet {
         let p: Vec<_> = priors.iter().map(|p| p.2.clone()).collect();
-        ArmModel::from_features(&object.features, &p, &bandwidths)?
+        ArmModel::from_features_scaled(&object.features, &p, &bandwidths, update_scale)?
     } else {
         ArmModel::independent(object.grasps.len())?
     };
@@ -569,6 +593,7 @@ pub fn plan(
         ranked,
         neighbors: priors.into_iter().map(|(k, d, _)| (k, d)).collect(),
         bandwidths,
+        update_scale,
         seconds,
         obj_from_file,
     })
@@ -610,6 +635,7 @@ pub fn document(res: &PlanResult, top: usize) -> serde_json::Value {
         "candidates": res.candidates.len(),
         "neighbors": neighbors,
         "bandwidths": {"grasp": b.grasp, "gradient": b.gradient, "shape": b.shape},
+        "update_scale": (res.policy == Policy::Dexnet).then_some(res.update_scale),
         "seconds": res.seconds,
         "grasps": rows,
         "curve": res.curve.iter().map(|c| json!({

@@ -110,6 +110,41 @@ impl ArmModel {
         let (alpha, beta) = prior_counts(&kp, &pf)?;
         ArmModel::new(kk, alpha, beta)
     }
+
+    /// [`ArmModel::from_features`] with the evidence shared through a narrower kernel than the
+    /// priors: the candidate kernel uses `C_g` and `C_d` times `update_scale` (at most 1), while
+    /// the priors keep `bw`. `update_scale` 1 is [`ArmModel::from_features`]; 0 shares nothing
+    /// (each pull updates its own arm only, over Dex-Net's priors). The scale is chosen by the
+    /// bandit's simulated outcome on validation objects (`pipeline::experiment`), separately from
+    /// the prior bandwidths fitted by likelihood, which is what keeps the policy from ending
+    /// below Thompson sampling when the fitted kernel pools too widely for updates.
+    pub fn from_features_scaled(
+        cands: &ObjectFeatures,
+        priors: &[PriorObject],
+        bw: &Bandwidths,
+        update_scale: f64,
+    ) -> Result<ArmModel, PlanError> {
+        if !(0.0..=1.0).contains(&update_scale) {
+            return Err(PlanError::BadUpdateScale(update_scale));
+        }
+        if update_scale == 1.0 {
+            return ArmModel::from_features(cands, priors, bw);
+        }
+        let kp = prior_kernel(cands, priors, bw)?;
+        let pf: Vec<f64> = priors.iter().flat_map(|o| o.pf.iter().copied()).collect();
+        let (alpha, beta) = prior_counts(&kp, &pf)?;
+        let kk = if update_scale == 0.0 {
+            KernelMatrix::identity(cands.grasps.len())
+        } else {
+            let narrow = Bandwidths {
+                grasp: bw.grasp * update_scale,
+                gradient: bw.gradient * update_scale,
+                shape: bw.shape,
+            };
+            candidate_kernel(cands, &narrow)?
+        };
+        ArmModel::new(kk, alpha, beta)
+    }
 }
 
 #[cfg(test)]
@@ -159,6 +194,33 @@ mod tests {
         // No prior objects: Beta(1, 1) everywhere, the kernel unchanged.
         let flat = ArmModel::from_features(&cands, &[], &bw).unwrap();
         assert!((0..4).all(|l| flat.prior(l) == Some((1.0, 1.0))));
+    }
+
+    #[test]
+    fn a_narrower_update_kernel_keeps_the_priors() {
+        let bw = Bandwidths { grasp: 0.05, gradient: 2.0, shape: 1.0 };
+        let cands = object(&[0.0, 0.01, 0.03, 0.06]);
+        let priors = vec![PriorObject { features: object(&[0.0, 0.05]), pf: vec![0.9, 0.1] }];
+        let full = ArmModel::from_features(&cands, &priors, &bw).unwrap();
+        assert_eq!(ArmModel::from_features_scaled(&cands, &priors, &bw, 1.0).unwrap(), full);
+        let none = ArmModel::from_features_scaled(&cands, &priors, &bw, 0.0).unwrap();
+        let half = ArmModel::from_features_scaled(&cands, &priors, &bw, 0.5).unwrap();
+        let narrow = Bandwidths { grasp: 0.025, gradient: 1.0, shape: 1.0 };
+        let kk = candidate_kernel(&cands, &narrow).unwrap();
+        for l in 0..4 {
+            // Same priors at every scale.
+            assert_eq!(none.prior(l), full.prior(l));
+            assert_eq!(half.prior(l), full.prior(l));
+            assert_eq!(half.kernel_row(l).unwrap(), kk.row(l).unwrap());
+            let row = none.kernel_row(l).unwrap();
+            assert!(row.iter().enumerate().all(|(j, &k)| k == (j == l) as u8 as f32));
+        }
+        // A narrower kernel shares less: every off-diagonal entry shrinks.
+        let (f, h) = (full.kernel_row(0).unwrap(), half.kernel_row(0).unwrap());
+        assert!(f[1] > h[1] && h[1] > 0.0, "{f:?} {h:?}");
+        for bad in [-0.1, 1.5, f64::NAN] {
+            assert!(ArmModel::from_features_scaled(&cands, &priors, &bw, bad).is_err());
+        }
     }
 
     #[test]

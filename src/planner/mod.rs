@@ -83,6 +83,11 @@ pub enum PlanError {
         "bandwidth {name} is {value}; use a positive length (infinity ignores that feature map)"
     )]
     BadBandwidth { name: &'static str, value: f64 },
+    #[error(
+        "update scale {0} is outside [0, 1]; it multiplies C_g and C_d for sharing evidence \
+         between candidates (0 shares nothing, 1 shares as widely as the priors)"
+    )]
+    BadUpdateScale(f64),
     #[error("P_F of prior grasp {index} is {value}; use a probability in [0, 1]")]
     BadProbability { index: usize, value: f64 },
     #[error("counts Z = {z}, N = {n} of grasp {index} are invalid; need N >= 1 and Z <= N")]
