@@ -1,9 +1,13 @@
-//! `dexnet experiment [--test N] [--trials 25] [--iterations 2000] [--out DIR] [--show KEY...]`:
-//! the paper's convergence study (DESIGN 2.8). Writes `DIR/convergence.csv` (iteration, policy,
-//! mean normalised P_F, standard error), `DIR/convergence.svg` and `.png` (like the paper's
-//! Fig. 5), `DIR/objects.csv` (per test object and policy: normalised P_F at iterations 1, 10,
-//! 100, 1000 and T, and the iterations needed to reach the best value Thompson sampling reaches),
-//! `DIR/summary.json`, and for each `--show KEY` its own curves as `DIR/object-KEY.svg/.png`.
+//! `dexnet experiment [--test N] [--trials 25] [--iterations 2000] [--out DIR] [--show KEY...]
+//! [--priors N,...] [--update-scale tune|S] [--bandwidth-scale S,...] [--uncertainty U]`: the
+//! paper's convergence study (DESIGN 2.8). Writes `DIR/report.md` (each result beside the
+//! paper's), `DIR/convergence.csv` (iteration, policy, mean normalised P_F, standard error),
+//! `DIR/convergence.svg` and `.png` (like the paper's Fig. 5), `DIR/objects.csv` (per test object
+//! and policy: normalised P_F at iterations 1, 10, 100, 1000 and T, the iterations needed to
+//! reach the best value Thompson sampling reaches, and the gain over Thompson sampling),
+//! `DIR/summary.json`, and for each `--show KEY` and the objects with the largest and smallest
+//! gain their own curves as `DIR/object-KEY.svg/.png` and each policy's pick after 100
+//! iterations as `DIR/grasp-KEY-POLICY.png`.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
