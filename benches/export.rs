@@ -81,6 +81,7 @@ fn synthetic(objects: usize, grasps: usize) -> Vec<ExportObject> {
                 })
                 .collect();
             ExportObject {
+                gripper: None,
                 key: format!("bench/object_{o:05}"),
                 dataset: "bench".into(),
                 category: Some(["mug", "bottle", "box", "toy"][o % 4].into()),

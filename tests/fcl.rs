@@ -70,6 +70,8 @@ fn python_fcl_finds_the_exported_hand_poses_collision_free() {
             );
             println!("{gripper} (threshold {threshold}): {r}");
             assert_eq!(r["files"], 2, "{r}");
+            // The files name the hand their poses are for.
+            assert_eq!(r["gripper_types"], serde_json::json!([gripper]), "{r}");
             if threshold == "0" {
                 assert!(poses >= 10, "{gripper}: too few collision-free poses to check: {r}");
             }
@@ -82,4 +84,6 @@ fn python_fcl_finds_the_exported_hand_poses_collision_free() {
     let out = build_and_export(dir.path(), "generic", "0");
     let r = check(&py, &out, "panda");
     assert!(r["far"].as_u64().unwrap() > 0, "{r}");
+    // Without a real hand the poses are written in the Franka frame, and say so.
+    assert_eq!(r["gripper_types"], serde_json::json!(["panda"]), "{r}");
 }

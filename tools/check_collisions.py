@@ -120,7 +120,8 @@ def main():
     import h5py
 
     hand = HANDS[args.gripper]
-    report = {"poses": 0, "free": 0, "near": 0, "far": 0, "min_distance": None, "files": 0, "worst": []}
+    report = {"poses": 0, "free": 0, "near": 0, "far": 0, "min_distance": None, "files": 0, "worst": [],
+              "gripper_types": []}
     root = args.acronym
     for dirpath, _, files in sorted(os.walk(os.path.join(root, "grasps"))):
         for name in sorted(files):
@@ -132,6 +133,9 @@ def main():
                 label = np.asarray(f["grasps/qualities/flex/object_in_gripper"][()])
                 mesh_file = f["object/file"][()].decode("utf-8")
                 scale = float(f["object/scale"][()])
+                kind = f["gripper/type"][()].decode("utf-8")
+            if kind not in report["gripper_types"]:
+                report["gripper_types"].append(kind)
             if scale != 1.0:
                 sys.exit(f"{path}: object/scale {scale}, expected 1")
             report["files"] += 1

@@ -10,8 +10,10 @@
 //! evaluated; dexnet's label, not a FleX simulation), `object/file` (the mesh's path relative to
 //! `<out>`, e.g. `meshes/psb/1298.obj`), `object/scale` (1.0: the mesh is already in metres, so
 //! ACRONYM's loader must not rescale it), `object/com` (3, the solid centroid of the mesh, the
-//! surface centroid if it is not watertight), `gripper/type` (`panda`) and
-//! `gripper/configuration` (1, each finger's opening, half the 0.1 m gripper width). Dexnet's
+//! surface centroid if it is not watertight), `gripper/type` (the database's gripper when the
+//! approach stage ran for a real hand, e.g. `panda` or `robotiq-2f85`; else `panda`) and
+//! `gripper/configuration` (1, each finger's opening: half that hand's opening, or half the
+//! 0.1 m gripper width). Dexnet's
 //! own values sit beside them: `grasps/qualities/dexnet/{pf, epsilon}` (N, float64, NaN when
 //! missing), `.../{successes, samples}` (N, int64, -1 when missing), `.../pf_threshold`,
 //! `grasps/dexnet/{grasp_id, width, contacts}`, `object/dexnet/{key, scale, obj_from_file}`
@@ -156,9 +158,15 @@ pub fn write_acronym_h5(
     f.string("object/dexnet/key", &object.key);
     f.scalar_f64("object/dexnet/scale", object.scale);
     f.f64("object/dexnet/obj_from_file", &[4, 4], &object.obj_from_file);
-    f.string("gripper/type", "panda");
-    f.f64("gripper/configuration", &[1], &[opts.gripper_width / 2.0]);
-    f.scalar_f64("gripper/dexnet/tcp_offset", PANDA_TCP_OFFSET);
+    // The database's real hand when its approaches were exported; else the Franka panda, the
+    // frame the fixed-rule poses are written in.
+    let (kind, opening, tcp) = match &object.gripper {
+        Some(h) => (h.name.as_str(), h.opening, h.tcp[2]),
+        None => ("panda", opts.gripper_width, PANDA_TCP_OFFSET),
+    };
+    f.string("gripper/type", kind);
+    f.f64("gripper/configuration", &[1], &[opening / 2.0]);
+    f.scalar_f64("gripper/dexnet/tcp_offset", tcp);
     f.write(w)?;
     Ok(())
 }

@@ -41,6 +41,20 @@ pub struct ExportObject {
     pub grasps: Vec<ExportGrasp>,
     pub sdf: Option<ExportSdf>,      // only when the user asked for grids
     pub embedding: Option<Vec<f32>>, // only when present and asked
+    /// The real hand the grasps' approaches were searched for (`build --gripper`); `None` for
+    /// the ideal jaws or before the approach stage ran.
+    pub gripper: Option<ExportGripper>,
+}
+
+/// The database's gripper, as the exports name it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ExportGripper {
+    /// The description's name (`panda`, `robotiq-2f85`, ...).
+    pub name: String,
+    /// Full opening the fingers approach with, metres.
+    pub opening: f64,
+    /// The fingertip centre in the hand frame (+z the approach), metres.
+    pub tcp: [f64; 3],
 }
 
 pub struct ExportGrasp {
@@ -289,6 +303,7 @@ pub(crate) mod testdata {
         m[15] = 1.0;
         vec![
             ExportObject {
+                gripper: None,
                 key: "psb/12\"9,8".into(),
                 dataset: "psb".into(),
                 category: Some("mug, \"big\"\nred".into()),
@@ -309,6 +324,7 @@ pub(crate) mod testdata {
                 embedding: Some(vec![0.5, -1.25, 3.0]),
             },
             ExportObject {
+                gripper: None,
                 key: "ycb/box".into(),
                 dataset: "ycb".into(),
                 category: None,
@@ -327,6 +343,7 @@ pub(crate) mod testdata {
                 embedding: None,
             },
             ExportObject {
+                gripper: None,
                 key: "flat/empty".into(),
                 dataset: "flat".into(),
                 category: Some("Ünïcode ✓".into()),

@@ -142,8 +142,18 @@ fn convert(b: ObjectBytes, sel: &Selection) -> Result<ExportObject, SourceError>
         }
         _ => None,
     };
+    // The hand the exported approaches were searched for, when it is a real one and its
+    // approaches describe these grasps.
+    let gripper = approaches.as_ref().filter(|a| a.params.samples > 0).and_then(|a| {
+        grasps.iter().any(|g| g.approach.is_some()).then(|| super::ExportGripper {
+            name: a.params.gripper.clone(),
+            opening: a.params.opening,
+            tcp: a.params.tcp,
+        })
+    });
     Ok(ExportObject {
         key,
+        gripper,
         dataset: b.record.dataset,
         category: b.record.category,
         mesh,
