@@ -280,11 +280,20 @@ fn experiment_runs_prior_sets_and_sensitivity_and_stores_the_tuned_update_scale(
     let a = dir.path().join("a");
     let doc = run(&["--iterations", "40", "--priors", "2,1000", "--bandwidth-scale", "0.1,1"], &a);
     let tuning = &doc["update_tuning"];
-    let scales: Vec<f64> =
-        tuning["scores"].as_array().unwrap().iter().map(|s| s["scale"].as_f64().unwrap()).collect();
-    assert_eq!(scales, [0.0, 0.0625, 0.125, 0.25, 0.5, 1.0], "{doc}");
-    assert!(scales.contains(&tuning["chosen"].as_f64().unwrap()));
-    assert_eq!(doc["update_scale"], tuning["chosen"]);
+    let tried: Vec<serde_json::Value> = tuning["scores"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(
+            |s| serde_json::json!({"update_scale": s["update_scale"], "prior_cap": s["prior_cap"]}),
+        )
+        .collect();
+    // The paper's model first, then every scale with every cap.
+    assert_eq!(tried.len(), 12, "{doc}");
+    assert_eq!(tried[0], serde_json::json!({"update_scale": 1.0, "prior_cap": null}));
+    assert!(tried.contains(&tuning["chosen"]), "{doc}");
+    assert_eq!(doc["update_scale"], tuning["chosen"]["update_scale"]);
+    assert_eq!(doc["prior_cap"], tuning["chosen"]["prior_cap"]);
     let names: Vec<&str> =
         doc["policies"].as_array().unwrap().iter().map(|p| p["policy"].as_str().unwrap()).collect();
     // 1000 exceeds the prior objects: that curve is `dexnet` itself; a factor of 1 is too.
@@ -301,6 +310,7 @@ fn experiment_runs_prior_sets_and_sensitivity_and_stores_the_tuned_update_scale(
     let key = doc["objects"][0]["key"].as_str().unwrap();
     let plan = json(&run_dexnet(&db, &["plan", key, "--iterations", "10", "--json"]));
     assert_eq!(plan["update_scale"], doc["update_scale"], "{plan}");
+    assert_eq!(plan["prior_cap"], doc["prior_cap"], "{plan}");
     // The report and the Fig. 7 pictures of the largest and smallest gains.
     let md = std::fs::read_to_string(a.join("report.md")).unwrap();
     for s in ["## Fig. 5", "## Never worse than no priors", "## Figs. 6 and 1", "## Fig. 8"] {
@@ -324,11 +334,20 @@ fn experiment_runs_prior_sets_and_sensitivity_and_stores_the_tuned_update_scale(
         serde_json::json!(best.1)
     });
     // A given scale is used as given; an out-of-range one is refused.
-    let b = run(&["--iterations", "20", "--update-scale", "0.25"], &dir.path().join("b"));
-    assert_eq!(b["update_scale"], 0.25);
+    let b = run(
+        &["--iterations", "20", "--update-scale", "0.25", "--prior-cap", "4"],
+        &dir.path().join("b"),
+    );
+    assert_eq!(
+        (&b["update_scale"], &b["prior_cap"]),
+        (&serde_json::json!(0.25), &serde_json::json!(4.0))
+    );
     assert!(b["update_tuning"].is_null());
     let plan = json(&run_dexnet(&db, &["plan", key, "--iterations", "10", "--json"]));
-    assert_eq!(plan["update_scale"], 0.25);
+    assert_eq!(
+        (&plan["update_scale"], &plan["prior_cap"]),
+        (&serde_json::json!(0.25), &serde_json::json!(4.0))
+    );
     let o = run_dexnet(&db, &["experiment", "--update-scale", "2", "--out", "x"]);
     assert_eq!(o.status.code(), Some(1));
     assert!(stderr(&o).contains("--update-scale 2"), "{}", stderr(&o));

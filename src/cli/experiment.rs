@@ -64,6 +64,10 @@ pub struct Args {
     /// evidence between candidates (1: as widely as the priors, the behaviour before tuning).
     #[arg(long, default_value = "tune", value_name = "tune|S")]
     update_scale: String,
+    /// With a given `--update-scale`: the most pseudo-observations an arm's prior may hold
+    /// (`none`: uncapped, the paper). `tune` chooses the cap too.
+    #[arg(long, default_value = "none", value_name = "none|C")]
+    prior_cap: String,
     /// Validation objects and trials per object for `--update-scale tune`.
     #[arg(long, default_value_t = 50)]
     tune_objects: usize,
@@ -98,10 +102,21 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     if let Some(b) = &bandwidths {
         b.validate()?;
     }
-    let update_scale = match args.update_scale.trim() {
+    let prior_cap = match args.prior_cap.trim() {
+        "none" => f64::INFINITY,
+        c => match c.parse::<f64>() {
+            Ok(v) if v >= 0.0 => v,
+            _ => bail!(
+                "--prior-cap {c}: give `none` or a number of pseudo-observations (at least 0)"
+            ),
+        },
+    };
+    let sharing = match args.update_scale.trim() {
         "tune" => None,
         s => match s.parse::<f64>() {
-            Ok(v) if (0.0..=1.0).contains(&v) => Some(v),
+            Ok(v) if (0.0..=1.0).contains(&v) => {
+                Some(crate::planner::Sharing { update_scale: v, prior_cap })
+            }
             _ => bail!("--update-scale {s}: give `tune` or a number from 0 to 1"),
         },
     };
@@ -137,7 +152,7 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         neighbors: args.neighbors,
         seed: args.seed,
         bandwidths,
-        update_scale,
+        sharing,
         tune_objects: args.tune_objects.max(1),
         tune_trials: args.tune_trials.max(1),
         uncertainty,
@@ -218,22 +233,28 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         Some(tu) => {
             let _ = writeln!(
                 t,
-                "update scale {} (chosen on {} validation objects x {} trials; scale mean-margin/worst: {})",
-                tu.chosen,
+                "sharing: update scale / prior cap {} (chosen on {} validation objects x {} trials; mean margin / worst: {})",
+                experiment::sharing_name(&tu.chosen),
                 tu.objects,
                 tu.trials,
                 tu.scores
                     .iter()
                     .map(|s| format!(
                         "{} {:+.4}/{:.1} SE",
-                        s.scale, s.mean_margin, s.worst_margin_se
+                        experiment::sharing_name(&s.sharing),
+                        s.mean_margin,
+                        s.worst_margin_se
                     ))
                     .collect::<Vec<_>>()
                     .join(", ")
             );
         }
         None => {
-            let _ = writeln!(t, "update scale {} (given)", res.update_scale);
+            let _ = writeln!(
+                t,
+                "sharing: update scale / prior cap {} (given)",
+                experiment::sharing_name(&res.sharing)
+            );
         }
     }
     if let Some(u) = res.uncertainty {

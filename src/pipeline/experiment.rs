@@ -15,10 +15,10 @@ use super::Progress;
 use super::options::object_rng;
 use super::plan::{self, PlanObject, PlanSetupError, run_rngs};
 use super::similar::Similarity;
-use crate::planner::ArmModel;
 use crate::planner::Policy;
 use crate::planner::fit::{FitOptions, ValidationObject, fit_bandwidths};
 use crate::planner::kernel::Bandwidths;
+use crate::planner::{ArmModel, Sharing};
 use crate::quality::robust::{self, RobustParams, Uncertainty};
 use crate::sdf::SdfView;
 use crate::store::{ReadTx, Store};
@@ -71,7 +71,32 @@ impl Variant {
 }
 
 /// The update scales [`tune_update_scale`] tries (multiples of the fitted `C_g` and `C_d`).
-pub const UPDATE_SCALES: [f64; 6] = [0.0, 0.0625, 0.125, 0.25, 0.5, 1.0];
+pub const UPDATE_SCALES: [f64; 4] = [0.0, 0.125, 0.5, 1.0];
+/// The prior caps it tries (pseudo-observations per arm; infinity: none).
+pub const PRIOR_CAPS: [f64; 3] = [f64::INFINITY, 16.0, 4.0];
+
+/// Every [`Sharing`] [`tune_update_scale`] tries: each scale with each cap, the paper's first.
+pub fn sharing_grid() -> Vec<Sharing> {
+    let mut v = vec![Sharing::PAPER];
+    for &prior_cap in &PRIOR_CAPS {
+        for &update_scale in &UPDATE_SCALES {
+            let s = Sharing { update_scale, prior_cap };
+            if s != Sharing::PAPER {
+                v.push(s);
+            }
+        }
+    }
+    v
+}
+
+/// `S / cap C` for tables.
+pub fn sharing_name(s: &Sharing) -> String {
+    if s.prior_cap.is_finite() {
+        format!("{} / cap {}", s.update_scale, s.prior_cap)
+    } else {
+        format!("{} / no cap", s.update_scale)
+    }
+}
 
 /// The perturbation levels of the paper's Fig. 8: `(sigma_t, sigma_r, sigma_gamma)`.
 pub fn uncertainty_preset(name: &str) -> Option<Option<Uncertainty>> {
@@ -98,8 +123,8 @@ pub struct ExperimentOptions {
     pub seed: u64,
     /// Bandwidths to use instead of fitting them.
     pub bandwidths: Option<Bandwidths>,
-    /// The update scale of the Dex-Net policy; `None`: chosen by [`tune_update_scale`].
-    pub update_scale: Option<f64>,
+    /// How the Dex-Net policy shares evidence; `None`: chosen by [`tune_update_scale`].
+    pub sharing: Option<Sharing>,
     /// Validation objects and trials per object [`tune_update_scale`] runs.
     pub tune_objects: usize,
     pub tune_trials: usize,
@@ -124,7 +149,7 @@ impl Default for ExperimentOptions {
             neighbors: 10,
             seed: 0,
             bandwidths: None,
-            update_scale: None,
+            sharing: None,
             tune_objects: 50,
             tune_trials: 5,
             uncertainty: None,
@@ -219,10 +244,10 @@ pub struct ObjectResult {
     pub gain: Option<f64>,
 }
 
-/// One update scale tried by [`tune_update_scale`], scored on the validation objects.
+/// One [`Sharing`] tried by [`tune_update_scale`], scored on the validation objects.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ScaleScore {
-    pub scale: f64,
+    pub sharing: Sharing,
     /// Mean over log-spaced iterations of Dex-Net's curve minus Thompson sampling's.
     pub mean_margin: f64,
     /// The smallest margin over all iterations, in units of Thompson's standard error there
@@ -238,7 +263,7 @@ pub struct Tuning {
     pub objects: usize,
     pub trials: usize,
     pub scores: Vec<ScaleScore>,
-    pub chosen: f64,
+    pub chosen: Sharing,
 }
 
 /// The whole study.
@@ -250,8 +275,8 @@ pub struct ExperimentResult {
     pub fitted: Option<crate::planner::fit::Fit>,
     /// The within-object bandwidths, when the `WithinKernel` variant ran.
     pub within: Option<crate::planner::fit::Fit>,
-    /// The Dex-Net policy's update scale, and how it was chosen (`None`: given).
-    pub update_scale: f64,
+    /// How the Dex-Net policy shared evidence, and how it was chosen (`None`: given).
+    pub sharing: Sharing,
     pub tuning: Option<Tuning>,
     /// The perturbations the test candidates were relabelled at (`None`: stored labels).
     pub uncertainty: Option<Uncertainty>,
@@ -325,7 +350,7 @@ pub fn fit(
 pub fn store_fit(
     store: &Store,
     fit: &crate::planner::fit::Fit,
-    update_scale: f64,
+    sharing: Sharing,
     tuned: bool,
     split: &Split,
     neighbors: usize,
@@ -336,8 +361,9 @@ pub fn store_fit(
         "log_likelihood": fit.log_likelihood,
         "validation_objects": split.validation.len(),
         "neighbors": neighbors,
-        "update_scale": update_scale,
-        "update_scale_chosen_by": if tuned { "the bandit's outcome on the validation objects" } else { "given" },
+        "update_scale": sharing.update_scale,
+        "prior_cap": sharing.prior_cap.is_finite().then_some(sharing.prior_cap),
+        "sharing_chosen_by": if tuned { "the bandit's outcome on the validation objects" } else { "given" },
     });
     let mut tx = store.write()?;
     tx.set_meta_str(plan::BANDWIDTHS_KEY, &doc.to_string())?;
@@ -526,12 +552,12 @@ fn run_tasks(
         .collect()
 }
 
-/// Chooses the Dex-Net policy's update scale by the bandit's own outcome on validation
-/// objects: on each of (at most) `tune_objects` validation objects, with priors from the prior
-/// objects and the given bandwidths, runs Thompson sampling and Dex-Net at every scale of
-/// [`UPDATE_SCALES`] for `tune_trials` trials. A scale qualifies when its mean curve never falls
-/// more than one of Thompson's standard errors below Thompson's; of those, the one with the
-/// largest mean margin over log-spaced iterations wins (none qualifies: the smallest worst
+/// Chooses how the Dex-Net policy shares evidence ([`Sharing`]) by the bandit's own outcome on
+/// validation objects: on each of (at most) `tune_objects` validation objects, with priors from
+/// the prior objects and the given bandwidths, runs Thompson sampling and Dex-Net with every
+/// setting of [`sharing_grid`] for `tune_trials` trials. A setting qualifies when its mean curve
+/// never falls more than one of Thompson's standard errors below Thompson's; of those, the one
+/// with the largest mean margin over log-spaced iterations wins (none qualifies: the best worst
 /// margin). The test objects are never looked at.
 pub fn tune_update_scale(
     store: &Store,
@@ -546,7 +572,8 @@ pub fn tune_update_scale(
     let sdfs = r.sdfs()?;
     let t_max = opts.iterations;
     let trials = opts.tune_trials.max(1);
-    let ns = UPDATE_SCALES.len();
+    let grid_sharing = sharing_grid();
+    let ns = grid_sharing.len();
     // Slot 0 is Thompson sampling, slot 1 + i scale i.
     let mut sum = vec![vec![0.0f64; t_max]; ns + 1];
     let mut sum_sq = vec![0.0f64; t_max];
@@ -571,7 +598,7 @@ pub fn tune_update_scale(
         let independent = Arc::new(ArmModel::independent(p.obj.grasps.len())?);
         let mut tasks = Vec::new();
         let mut models = vec![independent];
-        for &s in &UPDATE_SCALES {
+        for &s in &grid_sharing {
             models.push(Arc::new(ArmModel::from_features_scaled(
                 &p.obj.features,
                 &prior_objects,
@@ -584,7 +611,11 @@ pub fn tune_update_scale(
                 let (policy, stream) = if slot == 0 {
                     (Policy::Thompson, format!("tune/thompson/{trial}"))
                 } else {
-                    (Policy::Dexnet, format!("tune/dexnet-{}/{trial}", UPDATE_SCALES[slot - 1]))
+                    let s = grid_sharing[slot - 1];
+                    (
+                        Policy::Dexnet,
+                        format!("tune/dexnet-{}-{}/{trial}", s.update_scale, s.prior_cap),
+                    )
                 };
                 tasks.push(Task { trial, slot, stream, policy, model: model.clone() });
             }
@@ -619,16 +650,16 @@ pub fn tune_update_scale(
         })
         .collect();
     let grid = log_grid(t_max);
-    let scores: Vec<ScaleScore> = UPDATE_SCALES
+    let scores: Vec<ScaleScore> = grid_sharing
         .iter()
         .enumerate()
-        .map(|(i, &scale)| {
+        .map(|(i, &sharing)| {
             let m: Vec<f64> = sum[i + 1].iter().map(|x| x / n).collect();
             let worst = (0..t_max)
                 .map(|t| (m[t] - ts[t]) / ts_se[t].max(1e-9))
                 .fold(f64::INFINITY, f64::min);
             ScaleScore {
-                scale,
+                sharing,
                 mean_margin: mean_on_grid(|t| m[t] - ts[t], &grid),
                 worst_margin_se: worst,
                 final_margin: m[t_max - 1] - ts[t_max - 1],
@@ -639,9 +670,12 @@ pub fn tune_update_scale(
     let best = qualifying
         .max_by(|a, b| a.mean_margin.total_cmp(&b.mean_margin))
         .or_else(|| scores.iter().max_by(|a, b| a.worst_margin_se.total_cmp(&b.worst_margin_se)))
-        .map_or(1.0, |s| s.scale);
+        .map_or(Sharing::PAPER, |s| s.sharing);
     Ok(Tuning { objects, trials, scores, chosen: best })
 }
+
+/// The paper's priors with no sharing of evidence between candidates.
+const PRIORS_ONLY: Sharing = Sharing { update_scale: 0.0, prior_cap: f64::INFINITY };
 
 /// Runs the study. `store` must be writable when the bandwidths are to be fitted.
 pub fn run(
@@ -659,16 +693,14 @@ pub fn run(
         }
     };
     bandwidths.validate()?;
-    let tuning = match opts.update_scale {
+    let tuning = match opts.sharing {
         Some(_) => None,
         None => Some(tune_update_scale(store, &split, &bandwidths, opts, progress)?),
     };
-    let update_scale = opts.update_scale.or(tuning.as_ref().map(|t| t.chosen)).unwrap_or(1.0);
-    if !(0.0..=1.0).contains(&update_scale) {
-        return Err(crate::planner::PlanError::BadUpdateScale(update_scale).into());
-    }
+    let sharing = opts.sharing.or(tuning.as_ref().map(|t| t.chosen)).unwrap_or(Sharing::PAPER);
+    sharing.validate()?;
     if let Some(f) = &fitted {
-        store_fit(store, f, update_scale, tuning.is_some(), &split, opts.neighbors)?;
+        store_fit(store, f, sharing, tuning.is_some(), &split, opts.neighbors)?;
     }
     let within = if opts.policies.contains(&Variant::WithinKernel) {
         Some(fit_within(store, &split)?)
@@ -730,20 +762,18 @@ pub fn run(
             .collect();
         let prior_objects: Vec<_> = priors.into_iter().map(|p| p.2).collect();
         let independent = Arc::new(ArmModel::independent(p.obj.grasps.len())?);
-        let dexnet = |bw: &Bandwidths, pri: &[crate::planner::PriorObject], s: f64| {
+        let dexnet = |bw: &Bandwidths, pri: &[crate::planner::PriorObject], s: Sharing| {
             ArmModel::from_features_scaled(features, pri, bw, s).map(Arc::new)
         };
         let mut models = Vec::with_capacity(np);
         for &v in &policies {
             let m = match v {
-                Variant::Plain(Policy::Dexnet) => {
-                    dexnet(&bandwidths, &prior_objects, update_scale)?
-                }
+                Variant::Plain(Policy::Dexnet) => dexnet(&bandwidths, &prior_objects, sharing)?,
                 Variant::Plain(_) => independent.clone(),
-                Variant::PriorsOnly => dexnet(&bandwidths, &prior_objects, 0.0)?,
-                Variant::SharedUpdates => dexnet(&bandwidths, &prior_objects, 1.0)?,
+                Variant::PriorsOnly => dexnet(&bandwidths, &prior_objects, PRIORS_ONLY)?,
+                Variant::SharedUpdates => dexnet(&bandwidths, &prior_objects, Sharing::PAPER)?,
                 Variant::WithinKernel => {
-                    let full = dexnet(&bandwidths, &prior_objects, 0.0)?;
+                    let full = dexnet(&bandwidths, &prior_objects, PRIORS_ONLY)?;
                     let k = p.obj.grasps.len();
                     let (a, b): (Vec<f64>, Vec<f64>) =
                         (0..k).map(|l| full.prior(l).unwrap_or((1.0, 1.0))).unzip();
@@ -755,7 +785,7 @@ pub fn run(
                     let set = &set_of[&n];
                     let pri = priors_where(&|k| set.contains(k))?;
                     let pri: Vec<_> = pri.into_iter().map(|x| x.2).collect();
-                    dexnet(&bandwidths, &pri, update_scale)?
+                    dexnet(&bandwidths, &pri, sharing)?
                 }
                 Variant::BandwidthScale(bits) => {
                     let x = f64::from_bits(bits);
@@ -764,7 +794,7 @@ pub fn run(
                         gradient: bandwidths.gradient * x,
                         shape: bandwidths.shape * x,
                     };
-                    dexnet(&bw, &prior_objects, update_scale)?
+                    dexnet(&bw, &prior_objects, sharing)?
                 }
             };
             models.push(m);
@@ -845,7 +875,7 @@ pub fn run(
         bandwidths,
         fitted,
         within,
-        update_scale,
+        sharing,
         tuning,
         uncertainty: opts.uncertainty,
         policies,

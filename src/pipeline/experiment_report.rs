@@ -10,7 +10,9 @@ use std::path::{Path, PathBuf};
 
 use serde_json::json;
 
-use super::experiment::{ExperimentResult, ObjectResult, Variant, iterations_to_reach};
+use super::experiment::{
+    ExperimentResult, ObjectResult, Variant, iterations_to_reach, sharing_name,
+};
 use crate::planner::Policy;
 use crate::viz::picture::{GraspMark, PictureOptions, render_picture};
 use crate::viz::plot::{Figure, GridLayout, Series, grid_to_png, grid_to_svg};
@@ -357,10 +359,13 @@ pub fn write(
         "split": {"prior": res.split.prior.len(), "validation": res.split.validation.len(), "test": res.split.test.len()},
         "bandwidths": {"grasp": b.grasp, "gradient": b.gradient, "shape": b.shape, "fitted": res.fitted.is_some(),
             "log_likelihood": res.fitted.as_ref().map(|f| f.log_likelihood)},
-        "update_scale": res.update_scale,
+        "update_scale": res.sharing.update_scale,
+        "prior_cap": res.sharing.prior_cap.is_finite().then_some(res.sharing.prior_cap),
         "update_tuning": res.tuning.as_ref().map(|t| json!({
-            "objects": t.objects, "trials": t.trials, "chosen": t.chosen,
-            "scores": t.scores.iter().map(|s| json!({"scale": s.scale, "mean_margin": s.mean_margin,
+            "objects": t.objects, "trials": t.trials,
+            "chosen": {"update_scale": t.chosen.update_scale, "prior_cap": t.chosen.prior_cap.is_finite().then_some(t.chosen.prior_cap)},
+            "scores": t.scores.iter().map(|s| json!({"update_scale": s.sharing.update_scale,
+                "prior_cap": s.sharing.prior_cap.is_finite().then_some(s.sharing.prior_cap), "mean_margin": s.mean_margin,
                 "worst_margin_se": s.worst_margin_se, "final_margin": s.final_margin})).collect::<Vec<_>>(),
         })),
         "uncertainty": res.uncertainty.map(|u| json!({"sigma_translation": u.sigma_translation,
@@ -480,26 +485,28 @@ fn report_md(
     let _ = writeln!(m, "## Never worse than no priors\n");
     let _ = writeln!(
         m,
-        "Requirement: at every iteration the Dex-Net policy's mean is at least Thompson sampling's minus one standard error (worst vs Thompson at least -1 SE above). The update scale (C_g and C_d of the kernel that shares evidence between candidates, as a multiple of the fitted ones; the priors keep the fitted kernel) is {}.\n",
+        "Requirement: at every iteration the Dex-Net policy's mean is at least Thompson sampling's minus one standard error (worst vs Thompson at least -1 SE above). Two numbers say how far evidence spreads beyond the paper's model: the update scale (C_g and C_d of the kernel that spreads each sample to the other candidates, as a multiple of the fitted ones; the priors keep the fitted kernel) and the prior cap (the most pseudo-observations one arm's prior may hold, its mean kept). Here: {}.\n",
         match &res.tuning {
             Some(t) => format!(
                 "{}, chosen on {} validation objects x {} trials (never the test objects)",
-                t.chosen, t.objects, t.trials
+                sharing_name(&t.chosen),
+                t.objects,
+                t.trials
             ),
-            None => format!("{} (given)", res.update_scale),
+            None => format!("{} (given)", sharing_name(&res.sharing)),
         }
     );
     if let Some(t) = &res.tuning {
         let _ = writeln!(
             m,
-            "| update scale | mean margin over Thompson (log-spaced iterations) | worst margin (Thompson SE) | final margin |\n|---|---|---|---|"
+            "| update scale / prior cap | mean margin over Thompson (log-spaced iterations) | worst margin (Thompson SE) | final margin |\n|---|---|---|---|"
         );
         for s in &t.scores {
             let _ = writeln!(
                 m,
                 "| {}{} | {:+.4} | {:.2} | {:+.4} |",
-                s.scale,
-                if s.scale == t.chosen { " (chosen)" } else { "" },
+                sharing_name(&s.sharing),
+                if s.sharing == t.chosen { " (chosen)" } else { "" },
                 s.mean_margin,
                 s.worst_margin_se,
                 s.final_margin
@@ -507,7 +514,7 @@ fn report_md(
         }
         let _ = writeln!(
             m,
-            "\nA scale qualifies when its worst margin is at least -1; of those the largest mean margin wins. Scale 1 is the behaviour before tuning (`dexnet-shared-updates` in an ablation run), scale 0 shares nothing (`dexnet-priors-only`).\n"
+            "\nA setting qualifies when its worst margin is at least -1; of those the largest mean margin wins (none qualifies: the best worst margin). Scale 1 with no cap is the paper's model and the behaviour before tuning (`dexnet-shared-updates` in an ablation run); scale 0 with no cap shares nothing between candidates (`dexnet-priors-only`).\n"
         );
     }
     // Per object.

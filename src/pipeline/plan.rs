@@ -13,7 +13,7 @@ use super::similar::Similarity;
 use crate::grasp::{Grasp, Gripper};
 use crate::math::{Point3, Vector3};
 use crate::planner::kernel::{Bandwidths, GraspFeatures, ObjectFeatures, PriorObject};
-use crate::planner::{ArmModel, Planner, Ranked};
+use crate::planner::{ArmModel, Planner, Ranked, Sharing};
 use crate::planner::{PlanError, Policy, RewardSource};
 use crate::quality::WrenchParams;
 use crate::quality::robust::{self, RobustParams, Uncertainty};
@@ -204,25 +204,25 @@ pub fn stored_bandwidths(r: &ReadTx) -> Result<Option<Bandwidths>, PlanSetupErro
     Ok(Some(bw))
 }
 
-/// The stored update scale (`ArmModel::from_features_scaled`): the one `dexnet experiment` chose
-/// on its validation objects, or 1 (evidence shared through the prior kernel itself, the
-/// behaviour before the scale was tuned) when none is stored.
-pub fn stored_update_scale(r: &ReadTx) -> Result<f64, PlanSetupError> {
-    let Some(text) = r.meta_str(BANDWIDTHS_KEY)? else { return Ok(1.0) };
+/// The stored [`Sharing`]: what `dexnet experiment` chose on its validation objects, or the
+/// paper's model (updates through the prior kernel itself, priors uncapped: the behaviour
+/// before it was tuned) for what is not stored.
+pub fn stored_sharing(r: &ReadTx) -> Result<Sharing, PlanSetupError> {
+    let Some(text) = r.meta_str(BANDWIDTHS_KEY)? else { return Ok(Sharing::PAPER) };
     let v: serde_json::Value =
         serde_json::from_str(&text).map_err(|e| PlanSetupError::Bandwidths(e.to_string()))?;
-    match v.get("update_scale") {
-        None | Some(serde_json::Value::Null) => Ok(1.0),
+    let num = |k: &str, absent: f64| match v.get(k) {
+        None | Some(serde_json::Value::Null) => Ok(absent),
         Some(x) => {
-            let s = x.as_f64().ok_or_else(|| {
-                PlanSetupError::Bandwidths("update_scale is not a number".to_string())
-            })?;
-            if !(0.0..=1.0).contains(&s) {
-                return Err(PlanSetupError::Plan(PlanError::BadUpdateScale(s)));
-            }
-            Ok(s)
+            x.as_f64().ok_or_else(|| PlanSetupError::Bandwidths(format!("{k} is not a number")))
         }
-    }
+    };
+    let s = Sharing {
+        update_scale: num("update_scale", 1.0)?,
+        prior_cap: num("prior_cap", f64::INFINITY)?,
+    };
+    s.validate()?;
+    Ok(s)
 }
 
 /// The quality stage's sampling parameters, rebuilt from a stored label set (or the defaults
@@ -360,8 +360,8 @@ pub struct PlanResult {
     /// The prior objects used, nearest first, with their distance.
     pub neighbors: Vec<(String, f32)>,
     pub bandwidths: Bandwidths,
-    /// The update scale of the Dex-Net policy ([`stored_update_scale`]).
-    pub update_scale: f64,
+    /// How the Dex-Net policy shares evidence ([`stored_sharing`]).
+    pub sharing: Sharing,
     /// Wall time of the bandit itself.
     pub seconds: f64,
     /// The convergence curve: the arm the planner would choose (best 75% lower confidence
@@ -479,7 +479,7 @@ pub fn plan(
         None => stored_bandwidths(r)?.unwrap_or_default(),
     };
     bandwidths.validate()?;
-    let update_scale = stored_update_scale(r)?;
+    let sharing = stored_sharing(r)?;
     let needs_priors = req.policy == Policy::Dexnet && req.neighbors > 0;
 
     // The object: stored, or computed in memory.
@@ -541,7 +541,7 @@ pub fn plan(
     };
     let model = if req.policy == Policy::Dexnet {
         let p: Vec<_> = priors.iter().map(|p| p.2.clone()).collect();
-        ArmModel::from_features_scaled(&object.features, &p, &bandwidths, update_scale)?
+        ArmModel::from_features_scaled(&object.features, &p, &bandwidths, sharing)?
     } else {
         ArmModel::independent(object.grasps.len())?
     };
@@ -593,7 +593,7 @@ pub fn plan(
         ranked,
         neighbors: priors.into_iter().map(|(k, d, _)| (k, d)).collect(),
         bandwidths,
-        update_scale,
+        sharing,
         seconds,
         obj_from_file,
     })
@@ -635,7 +635,8 @@ pub fn document(res: &PlanResult, top: usize) -> serde_json::Value {
         "candidates": res.candidates.len(),
         "neighbors": neighbors,
         "bandwidths": {"grasp": b.grasp, "gradient": b.gradient, "shape": b.shape},
-        "update_scale": (res.policy == Policy::Dexnet).then_some(res.update_scale),
+        "update_scale": (res.policy == Policy::Dexnet).then_some(res.sharing.update_scale),
+        "prior_cap": (res.policy == Policy::Dexnet && res.sharing.prior_cap.is_finite()).then_some(res.sharing.prior_cap),
         "seconds": res.seconds,
         "grasps": rows,
         "curve": res.curve.iter().map(|c| json!({

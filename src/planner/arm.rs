@@ -12,6 +12,42 @@ use super::kernel::{
     prior_kernel,
 };
 
+/// How far evidence spreads in a Dex-Net plan beyond the paper's model. The kernel fitted by
+/// likelihood is right for the priors but can pool too widely for updates, and the priors of a
+/// candidate among many similar prior grasps can weigh as much as hundreds of samples, so the
+/// bandit is slow to leave them: both made the policy end below Thompson sampling. The
+/// experiment chooses both numbers by the bandit's simulated outcome on validation objects.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sharing {
+    /// Multiplies `C_g` and `C_d` of the kernel that spreads each sample to the other
+    /// candidates, in `[0, 1]`: 1 shares as widely as the priors (the paper), 0 not at all.
+    pub update_scale: f64,
+    /// The most pseudo-observations an arm's prior may hold (`alpha_0 + beta_0 - 2`, scaled
+    /// down keeping its mean); infinity: no cap (the paper).
+    pub prior_cap: f64,
+}
+
+impl Sharing {
+    /// The paper's model: updates through the prior kernel, priors uncapped.
+    pub const PAPER: Sharing = Sharing { update_scale: 1.0, prior_cap: f64::INFINITY };
+
+    pub fn validate(&self) -> Result<(), PlanError> {
+        if !(0.0..=1.0).contains(&self.update_scale) {
+            return Err(PlanError::BadUpdateScale(self.update_scale));
+        }
+        if !(self.prior_cap >= 0.0) {
+            return Err(PlanError::BadUpdateScale(self.prior_cap));
+        }
+        Ok(())
+    }
+}
+
+impl Default for Sharing {
+    fn default() -> Self {
+        Sharing::PAPER
+    }
+}
+
 /// The correlation structure of one plan: the `K x K` kernel `k(j, l)` among the candidates and
 /// their prior Beta parameters. Built once per object (normally by
 /// [`ArmModel::from_features`]); shared by every trial through an `Arc`.
@@ -112,33 +148,35 @@ impl ArmModel {
     }
 
     /// [`ArmModel::from_features`] with the evidence shared through a narrower kernel than the
-    /// priors: the candidate kernel uses `C_g` and `C_d` times `update_scale` (at most 1), while
-    /// the priors keep `bw`. `update_scale` 1 is [`ArmModel::from_features`]; 0 shares nothing
-    /// (each pull updates its own arm only, over Dex-Net's priors). The scale is chosen by the
-    /// bandit's simulated outcome on validation objects (`pipeline::experiment`), separately from
-    /// the prior bandwidths fitted by likelihood, which is what keeps the policy from ending
-    /// below Thompson sampling when the fitted kernel pools too widely for updates.
+    /// priors and the priors' weight capped ([`Sharing`]). `Sharing::PAPER` is
+    /// [`ArmModel::from_features`].
     pub fn from_features_scaled(
         cands: &ObjectFeatures,
         priors: &[PriorObject],
         bw: &Bandwidths,
-        update_scale: f64,
+        sharing: Sharing,
     ) -> Result<ArmModel, PlanError> {
-        if !(0.0..=1.0).contains(&update_scale) {
-            return Err(PlanError::BadUpdateScale(update_scale));
-        }
-        if update_scale == 1.0 {
+        sharing.validate()?;
+        if sharing == Sharing::PAPER {
             return ArmModel::from_features(cands, priors, bw);
         }
         let kp = prior_kernel(cands, priors, bw)?;
         let pf: Vec<f64> = priors.iter().flat_map(|o| o.pf.iter().copied()).collect();
-        let (alpha, beta) = prior_counts(&kp, &pf)?;
-        let kk = if update_scale == 0.0 {
+        let (mut alpha, mut beta) = prior_counts(&kp, &pf)?;
+        for (a, b) in alpha.iter_mut().zip(beta.iter_mut()) {
+            let n = (*a - 1.0) + (*b - 1.0);
+            if n > sharing.prior_cap {
+                let f = sharing.prior_cap / n;
+                *a = 1.0 + (*a - 1.0) * f;
+                *b = 1.0 + (*b - 1.0) * f;
+            }
+        }
+        let kk = if sharing.update_scale == 0.0 {
             KernelMatrix::identity(cands.grasps.len())
         } else {
             let narrow = Bandwidths {
-                grasp: bw.grasp * update_scale,
-                gradient: bw.gradient * update_scale,
+                grasp: bw.grasp * sharing.update_scale,
+                gradient: bw.gradient * sharing.update_scale,
                 shape: bw.shape,
             };
             candidate_kernel(cands, &narrow)?
@@ -197,14 +235,20 @@ mod tests {
     }
 
     #[test]
-    fn a_narrower_update_kernel_keeps_the_priors() {
+    fn a_narrower_update_kernel_keeps_the_priors_and_a_cap_keeps_their_mean() {
         let bw = Bandwidths { grasp: 0.05, gradient: 2.0, shape: 1.0 };
         let cands = object(&[0.0, 0.01, 0.03, 0.06]);
         let priors = vec![PriorObject { features: object(&[0.0, 0.05]), pf: vec![0.9, 0.1] }];
+        let sh = |update_scale, prior_cap| Sharing { update_scale, prior_cap };
         let full = ArmModel::from_features(&cands, &priors, &bw).unwrap();
-        assert_eq!(ArmModel::from_features_scaled(&cands, &priors, &bw, 1.0).unwrap(), full);
-        let none = ArmModel::from_features_scaled(&cands, &priors, &bw, 0.0).unwrap();
-        let half = ArmModel::from_features_scaled(&cands, &priors, &bw, 0.5).unwrap();
+        assert_eq!(
+            ArmModel::from_features_scaled(&cands, &priors, &bw, Sharing::PAPER).unwrap(),
+            full
+        );
+        let inf = f64::INFINITY;
+        let none = ArmModel::from_features_scaled(&cands, &priors, &bw, sh(0.0, inf)).unwrap();
+        let half = ArmModel::from_features_scaled(&cands, &priors, &bw, sh(0.5, inf)).unwrap();
+        let capped = ArmModel::from_features_scaled(&cands, &priors, &bw, sh(1.0, 0.5)).unwrap();
         let narrow = Bandwidths { grasp: 0.025, gradient: 1.0, shape: 1.0 };
         let kk = candidate_kernel(&cands, &narrow).unwrap();
         for l in 0..4 {
@@ -214,11 +258,24 @@ mod tests {
             assert_eq!(half.kernel_row(l).unwrap(), kk.row(l).unwrap());
             let row = none.kernel_row(l).unwrap();
             assert!(row.iter().enumerate().all(|(j, &k)| k == (j == l) as u8 as f32));
+            // The cap: at most 0.5 pseudo-observations, the same prior mean.
+            let (a, b) = full.prior(l).unwrap();
+            let (ca, cb) = capped.prior(l).unwrap();
+            assert!((ca - 1.0) + (cb - 1.0) <= 0.5 + 1e-12);
+            if (a - 1.0) + (b - 1.0) > 0.5 {
+                let m = |a: f64, b: f64| (a - 1.0) / (a + b - 2.0);
+                assert!((m(a, b) - m(ca, cb)).abs() < 1e-12);
+            } else {
+                assert_eq!((a, b), (ca, cb));
+            }
+            assert_eq!(capped.kernel_row(l), full.kernel_row(l));
         }
         // A narrower kernel shares less: every off-diagonal entry shrinks.
         let (f, h) = (full.kernel_row(0).unwrap(), half.kernel_row(0).unwrap());
         assert!(f[1] > h[1] && h[1] > 0.0, "{f:?} {h:?}");
-        for bad in [-0.1, 1.5, f64::NAN] {
+        for bad in
+            [sh(-0.1, inf), sh(1.5, inf), sh(f64::NAN, inf), sh(1.0, -1.0), sh(1.0, f64::NAN)]
+        {
             assert!(ArmModel::from_features_scaled(&cands, &priors, &bw, bad).is_err());
         }
     }

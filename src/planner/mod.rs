@@ -50,7 +50,7 @@ pub mod kernel;
 use std::fmt;
 use std::str::FromStr;
 
-pub use arm::ArmModel;
+pub use arm::{ArmModel, Sharing};
 pub use bandit::{LCB_QUANTILE, Planner, Ranked};
 pub use beta::{beta_cdf, beta_quantile, ln_beta, ln_gamma, sample_beta};
 pub use fit::{Fit, FitOptions, ValidationObject, fit_bandwidths};
@@ -84,8 +84,9 @@ pub enum PlanError {
     )]
     BadBandwidth { name: &'static str, value: f64 },
     #[error(
-        "update scale {0} is outside [0, 1]; it multiplies C_g and C_d for sharing evidence \
-         between candidates (0 shares nothing, 1 shares as widely as the priors)"
+        "sharing parameter {0} is invalid; the update scale multiplies C_g and C_d for sharing \
+         evidence between candidates (0 to 1) and the prior cap is a number of \
+         pseudo-observations (at least 0)"
     )]
     BadUpdateScale(f64),
     #[error("P_F of prior grasp {index} is {value}; use a probability in [0, 1]")]
