@@ -189,14 +189,25 @@ impl FitData {
                 blocks.push(Block { start, len: o.pf.len(), shape_sq });
                 start += o.pf.len();
             }
-            let mut dist = Vec::with_capacity(v.features.grasps.len() * p_total);
-            for g in &v.features.grasps {
-                for o in &v.priors {
-                    for h in &o.features.grasps {
-                        dist.push(GraspDistance::between(g, h));
-                    }
-                }
-            }
+            // One row per candidate, computed in parallel and kept in order.
+            let dist: Vec<GraspDistance> = {
+                use rayon::prelude::*;
+                let rows: Vec<Vec<GraspDistance>> = v
+                    .features
+                    .grasps
+                    .par_iter()
+                    .map(|g| {
+                        let mut row = Vec::with_capacity(p_total);
+                        for o in &v.priors {
+                            for h in &o.features.grasps {
+                                row.push(GraspDistance::between(g, h));
+                            }
+                        }
+                        row
+                    })
+                    .collect();
+                rows.concat()
+            };
             // A deterministic subsample (at most about 20000 pairs per object) for the scales.
             let stride = (dist.len() / 20_000).max(1);
             for d in dist.iter().step_by(stride) {
@@ -228,23 +239,32 @@ impl FitData {
 
     /// Per (object, grasp, prior object): `[sum_p e^{-E} PF_p, sum_p e^{-E} (1 - PF_p)]`
     /// without the shape factor.
+    /// Objects are summed in parallel, each in its own fixed order, and concatenated in
+    /// object order: the same bits on any number of threads.
     fn grasp_sums(&self, wg: f64, wd: f64) -> Vec<[f64; 2]> {
-        let mut out = Vec::new();
-        for o in &self.objects {
-            let p = o.pf.len();
-            for row in o.dist.chunks_exact(p.max(1)).take(o.counts.len()) {
-                for b in &o.blocks {
-                    let (mut s1, mut s0) = (0.0, 0.0);
-                    for (d, &pf) in row[b.start..b.start + b.len].iter().zip(&o.pf[b.start..]) {
-                        let k = (-d.exponent(wg, wd)).exp();
-                        s1 += k * pf;
-                        s0 += k * (1.0 - pf);
+        use rayon::prelude::*;
+        let per_object: Vec<Vec<[f64; 2]>> = self
+            .objects
+            .par_iter()
+            .map(|o| {
+                let mut out = Vec::with_capacity(o.counts.len() * o.blocks.len());
+                let p = o.pf.len();
+                for row in o.dist.chunks_exact(p.max(1)).take(o.counts.len()) {
+                    for b in &o.blocks {
+                        let (mut s1, mut s0) = (0.0, 0.0);
+                        for (d, &pf) in row[b.start..b.start + b.len].iter().zip(&o.pf[b.start..])
+                        {
+                            let k = (-d.exponent(wg, wd)).exp();
+                            s1 += k * pf;
+                            s0 += k * (1.0 - pf);
+                        }
+                        out.push([s1, s0]);
                     }
-                    out.push([s1, s0]);
                 }
-            }
-        }
-        out
+                out
+            })
+            .collect();
+        per_object.concat()
     }
 
     fn ll_from_sums(&self, sums: &[[f64; 2]], ws: f64) -> f64 {
