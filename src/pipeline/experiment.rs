@@ -17,7 +17,7 @@ use super::plan::{self, PlanObject, PlanSetupError, run_rngs};
 use super::similar::Similarity;
 use crate::planner::Policy;
 use crate::planner::fit::{FitOptions, ValidationObject, fit_bandwidths};
-use crate::planner::kernel::Bandwidths;
+use crate::planner::kernel::{Bandwidths, PriorDistances};
 use crate::planner::{ArmModel, Sharing};
 use crate::quality::robust::{self, RobustParams, Uncertainty};
 use crate::sdf::SdfView;
@@ -598,13 +598,9 @@ pub fn tune_update_scale(
         let independent = Arc::new(ArmModel::independent(p.obj.grasps.len())?);
         let mut tasks = Vec::new();
         let mut models = vec![independent];
+        let dist = PriorDistances::new(&p.obj.features, &prior_objects)?;
         for &s in &grid_sharing {
-            models.push(Arc::new(ArmModel::from_features_scaled(
-                &p.obj.features,
-                &prior_objects,
-                bw,
-                s,
-            )?));
+            models.push(Arc::new(ArmModel::from_distances(&p.obj.features, &dist, bw, s)?));
         }
         for trial in 0..trials {
             for (slot, model) in models.iter().enumerate() {
@@ -762,21 +758,23 @@ pub fn run(
             .collect();
         let prior_objects: Vec<_> = priors.into_iter().map(|p| p.2).collect();
         let independent = Arc::new(ArmModel::independent(p.obj.grasps.len())?);
-        let dexnet = |bw: &Bandwidths, pri: &[crate::planner::PriorObject], s: Sharing| {
-            ArmModel::from_features_scaled(features, pri, bw, s).map(Arc::new)
+        // The candidate-prior distances once; every model of the full prior set is made from them.
+        let full = PriorDistances::new(features, &prior_objects)?;
+        let dexnet = |bw: &Bandwidths, d: &PriorDistances, s: Sharing| {
+            ArmModel::from_distances(features, d, bw, s).map(Arc::new)
         };
         let mut models = Vec::with_capacity(np);
         for &v in &policies {
             let m = match v {
-                Variant::Plain(Policy::Dexnet) => dexnet(&bandwidths, &prior_objects, sharing)?,
+                Variant::Plain(Policy::Dexnet) => dexnet(&bandwidths, &full, sharing)?,
                 Variant::Plain(_) => independent.clone(),
-                Variant::PriorsOnly => dexnet(&bandwidths, &prior_objects, PRIORS_ONLY)?,
-                Variant::SharedUpdates => dexnet(&bandwidths, &prior_objects, Sharing::PAPER)?,
+                Variant::PriorsOnly => dexnet(&bandwidths, &full, PRIORS_ONLY)?,
+                Variant::SharedUpdates => dexnet(&bandwidths, &full, Sharing::PAPER)?,
                 Variant::WithinKernel => {
-                    let full = dexnet(&bandwidths, &prior_objects, PRIORS_ONLY)?;
+                    let base = dexnet(&bandwidths, &full, PRIORS_ONLY)?;
                     let k = p.obj.grasps.len();
                     let (a, b): (Vec<f64>, Vec<f64>) =
-                        (0..k).map(|l| full.prior(l).unwrap_or((1.0, 1.0))).unzip();
+                        (0..k).map(|l| base.prior(l).unwrap_or((1.0, 1.0))).unzip();
                     let w = within.as_ref().map_or(bandwidths, |w| w.bandwidths);
                     let kk = crate::planner::kernel::candidate_kernel(features, &w)?;
                     Arc::new(ArmModel::new(kk, a, b)?)
@@ -785,7 +783,7 @@ pub fn run(
                     let set = &set_of[&n];
                     let pri = priors_where(&|k| set.contains(k))?;
                     let pri: Vec<_> = pri.into_iter().map(|x| x.2).collect();
-                    dexnet(&bandwidths, &pri, sharing)?
+                    dexnet(&bandwidths, &PriorDistances::new(features, &pri)?, sharing)?
                 }
                 Variant::BandwidthScale(bits) => {
                     let x = f64::from_bits(bits);
@@ -794,7 +792,7 @@ pub fn run(
                         gradient: bandwidths.gradient * x,
                         shape: bandwidths.shape * x,
                     };
-                    dexnet(&bw, &prior_objects, sharing)?
+                    dexnet(&bw, &full, sharing)?
                 }
             };
             models.push(m);

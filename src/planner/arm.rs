@@ -8,8 +8,8 @@
 
 use super::PlanError;
 use super::kernel::{
-    Bandwidths, KernelMatrix, ObjectFeatures, PriorObject, candidate_kernel, prior_counts,
-    prior_kernel,
+    Bandwidths, KernelMatrix, ObjectFeatures, PriorDistances, PriorObject, candidate_kernel,
+    prior_counts, prior_kernel,
 };
 
 /// How far evidence spreads in a Dex-Net plan beyond the paper's model. The kernel fitted by
@@ -160,9 +160,20 @@ impl ArmModel {
         if sharing == Sharing::PAPER {
             return ArmModel::from_features(cands, priors, bw);
         }
-        let kp = prior_kernel(cands, priors, bw)?;
-        let pf: Vec<f64> = priors.iter().flat_map(|o| o.pf.iter().copied()).collect();
-        let (mut alpha, mut beta) = prior_counts(&kp, &pf)?;
+        ArmModel::from_distances(cands, &PriorDistances::new(cands, priors)?, bw, sharing)
+    }
+
+    /// [`ArmModel::from_features_scaled`] from precomputed candidate-prior distances (the same
+    /// model, bit for bit), for building several models of one object.
+    pub fn from_distances(
+        cands: &ObjectFeatures,
+        dist: &PriorDistances,
+        bw: &Bandwidths,
+        sharing: Sharing,
+    ) -> Result<ArmModel, PlanError> {
+        sharing.validate()?;
+        let kp = dist.kernel(bw)?;
+        let (mut alpha, mut beta) = prior_counts(&kp, dist.pf())?;
         for (a, b) in alpha.iter_mut().zip(beta.iter_mut()) {
             let n = (*a - 1.0) + (*b - 1.0);
             if n > sharing.prior_cap {
@@ -269,6 +280,27 @@ mod tests {
                 assert_eq!((a, b), (ca, cb));
             }
             assert_eq!(capped.kernel_row(l), full.kernel_row(l));
+        }
+        // Precomputed distances give the same models, bit for bit, at any bandwidths.
+        let d = PriorDistances::new(&cands, &priors).unwrap();
+        assert_eq!(ArmModel::from_distances(&cands, &d, &bw, Sharing::PAPER).unwrap(), full);
+        assert_eq!(ArmModel::from_distances(&cands, &d, &bw, sh(0.5, inf)).unwrap(), half);
+        assert_eq!(ArmModel::from_distances(&cands, &d, &bw, sh(1.0, 0.5)).unwrap(), capped);
+        let wide = Bandwidths { grasp: 0.5, gradient: 20.0, shape: 0.3 };
+        // And the kernel entries are the one-pair kernel's.
+        let k = d.kernel(&wide).unwrap();
+        let flat: Vec<_> = priors.iter().flat_map(|o| o.features.grasps.iter()).collect();
+        for (l, g) in cands.grasps.iter().enumerate() {
+            for (p, h) in flat.iter().enumerate() {
+                let want = crate::planner::kernel::kernel(
+                    g,
+                    &cands.embedding,
+                    h,
+                    &priors[0].features.embedding,
+                    &wide,
+                );
+                assert_eq!(k.get(l, p).unwrap(), want as f32);
+            }
         }
         // A narrower kernel shares less: every off-diagonal entry shrinks.
         let (f, h) = (full.kernel_row(0).unwrap(), half.kernel_row(0).unwrap());

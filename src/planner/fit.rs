@@ -252,8 +252,7 @@ impl FitData {
                 for row in o.dist.chunks_exact(p.max(1)).take(o.counts.len()) {
                     for b in &o.blocks {
                         let (mut s1, mut s0) = (0.0, 0.0);
-                        for (d, &pf) in row[b.start..b.start + b.len].iter().zip(&o.pf[b.start..])
-                        {
+                        for (d, &pf) in row[b.start..b.start + b.len].iter().zip(&o.pf[b.start..]) {
                             let k = (-d.exponent(wg, wd)).exp();
                             s1 += k * pf;
                             s0 += k * (1.0 - pf);

@@ -458,22 +458,85 @@ pub fn prior_kernel(
     bw: &Bandwidths,
 ) -> Result<KernelMatrix, PlanError> {
     bw.validate()?;
-    let shape = check_candidates(cands)?;
-    let p_total = check_priors(priors, shape)?;
-    let [wg, wd, ws] = bw.weights();
-    let shape_terms: Vec<f64> =
-        priors.iter().map(|o| shape_term(ws, &cands.embedding, &o.features.embedding)).collect();
-    let k = cands.grasps.len();
-    let mut values = Vec::with_capacity(k * p_total);
-    for g in &cands.grasps {
-        for (o, prior) in priors.iter().enumerate() {
-            for h in &prior.features.grasps {
-                let e = GraspDistance::between(g, h).exponent(wg, wd) + shape_terms[o];
-                values.push((-e).exp() as f32);
-            }
-        }
+    PriorDistances::new(cands, priors)?.kernel(bw)
+}
+
+/// The distances behind [`prior_kernel`], computed once (in parallel over the candidates, in a
+/// fixed order) so that the kernel for any bandwidths is one exponential per entry: the study
+/// builds several models per object (policies, ablations, bandwidth factors) from the same
+/// candidates and priors.
+#[derive(Clone, Debug)]
+pub struct PriorDistances {
+    rows: usize,
+    cols: usize,
+    dist: Vec<GraspDistance>,
+    /// Per column: the index of its prior object.
+    object_of: Vec<u32>,
+    /// Per prior object: `|phi_s(candidates) - phi_s(prior)|^2`.
+    shape_sq: Vec<f64>,
+    pf: Vec<f64>,
+}
+
+impl PriorDistances {
+    /// Validates like [`prior_kernel`] and computes every candidate-prior distance.
+    pub fn new(cands: &ObjectFeatures, priors: &[PriorObject]) -> Result<Self, PlanError> {
+        use rayon::prelude::*;
+        let shape = check_candidates(cands)?;
+        let cols = check_priors(priors, shape)?;
+        let dist: Vec<Vec<GraspDistance>> = cands
+            .grasps
+            .par_iter()
+            .map(|g| {
+                priors
+                    .iter()
+                    .flat_map(|o| {
+                        o.features.grasps.iter().map(move |h| GraspDistance::between(g, h))
+                    })
+                    .collect()
+            })
+            .collect();
+        let object_of = priors
+            .iter()
+            .enumerate()
+            .flat_map(|(i, o)| std::iter::repeat_n(i as u32, o.pf.len()))
+            .collect();
+        let shape_sq = priors
+            .iter()
+            .map(|o| shape_distance_sq(&cands.embedding, &o.features.embedding))
+            .collect();
+        let pf = priors.iter().flat_map(|o| o.pf.iter().copied()).collect();
+        Ok(PriorDistances {
+            rows: cands.grasps.len(),
+            cols,
+            dist: dist.concat(),
+            object_of,
+            shape_sq,
+            pf,
+        })
     }
-    KernelMatrix::new(k, p_total, values)
+
+    /// The `K x P` kernel for `bw`: `k = exp(-(min over orders (w_g |dg|^2 + w_d |dd|^2) + w_s |ds|^2))`.
+    pub fn kernel(&self, bw: &Bandwidths) -> Result<KernelMatrix, PlanError> {
+        bw.validate()?;
+        let [wg, wd, ws] = bw.weights();
+        let terms: Vec<f64> =
+            self.shape_sq.iter().map(|&d| if ws == 0.0 { 0.0 } else { ws * d }).collect();
+        let values = self
+            .dist
+            .iter()
+            .enumerate()
+            .map(|(i, d)| {
+                let o = self.object_of[i % self.cols.max(1)] as usize;
+                (-(d.exponent(wg, wd) + terms[o])).exp() as f32
+            })
+            .collect();
+        KernelMatrix::new(self.rows, self.cols, values)
+    }
+
+    /// The prior P_F values, column by column.
+    pub fn pf(&self) -> &[f64] {
+        &self.pf
+    }
 }
 
 /// The prior Beta parameters `alpha_{l,0} = 1 + sum_p k(l, p) PF_p`,
