@@ -444,7 +444,10 @@ fn report_md(
     let _ = writeln!(m, "## Fig. 5: convergence\n\n![convergence](convergence.png)\n");
     let _ = writeln!(
         m,
-        "| curve | P_F@1 | @10 | @100 | @1000 | @{t_max} | min | first reaches Thompson's best | stays within 2% of it from | speed-up over Thompson | worst vs Thompson (SE) |"
+        "| curve | P_F@1 | @{} | @{} | @{} | @{t_max} | min | first reaches Thompson's best | stays within 2% of it from | speed-up over Thompson | worst vs Thompson (SE) |",
+        10.min(t_max),
+        100.min(t_max),
+        1000.min(t_max)
     );
     let _ = writeln!(m, "|---|---|---|---|---|---|---|---|---|---|---|");
     for c in curves {
