@@ -235,3 +235,71 @@ fn readers_answer_during_a_build() {
     let _ = child.wait();
     assert_eq!(json(&run_dexnet(&db, &["check", "--json"]))["ok"], true);
 }
+
+/// Issue 17: a database embedded with the earlier default model (`dexnet-mvcnn32-v1`, whose
+/// builds wrote no `embedding_model` key) keeps that model and says so, rather than being
+/// relabelled as the new default; `build --model dexnet-mvcnn32-v2` moves it over, index and all.
+#[test]
+fn a_database_embedded_with_the_earlier_model_keeps_it_and_says_so() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("old.redb");
+    assert!(run_dexnet(&db, &["init"]).status.success());
+    let o = run_dexnet(&db, &["import", fixtures().join("meshes").to_str().unwrap(), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let mut args = vec!["build", "--json", "--model", "dexnet-mvcnn32-v1"];
+    args.extend_from_slice(FAST);
+    let o = run_dexnet(&db, &args);
+    assert!(o.status.success(), "{}{}", stdout(&o), stderr(&o));
+    // What the earlier dexnet left: v1 records and no `embedding_model` key.
+    {
+        let d = redb::Database::open(&db).unwrap();
+        let w = d.begin_write().unwrap();
+        w.open_table(dexnet::store::tables::META).unwrap().remove("embedding_model").unwrap();
+        w.commit().unwrap();
+    }
+    let before = digest(&db);
+
+    let stats = json(&run_dexnet(&db, &["stats", "--json"]));
+    assert_eq!(stats["embedding_model"]["name"], "dexnet-mvcnn32-v1", "{stats}");
+    assert_eq!(stats["embedding_model"]["default"], false, "{stats}");
+    let o = run_dexnet(&db, &["stats"]);
+    assert!(
+        stdout(&o).contains("dexnet-mvcnn32-v1")
+            && stdout(&o).contains("new databases get dexnet-mvcnn32-v2"),
+        "{}",
+        stdout(&o)
+    );
+
+    // A plain build has nothing to do: no silent re-embedding with the new default.
+    let mut args = vec!["build", "--json"];
+    args.extend_from_slice(FAST);
+    let doc = json(&run_dexnet(&db, &args));
+    for s in doc["stages"].as_array().unwrap() {
+        assert_eq!(s["computed"], 0, "{doc}");
+    }
+    assert_eq!(doc["embedding_model"]["name"], "dexnet-mvcnn32-v1", "{doc}");
+    assert_eq!(digest(&db), before);
+    let o = run_dexnet(&db, &["similar", "meshes/box_04x06x10", "-k", "3"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("by model dexnet-mvcnn32-v1"), "{}", stdout(&o));
+    let doc = json(&run_dexnet(&db, &["similar", "meshes/box_04x06x10", "-k", "3", "--json"]));
+    assert_eq!(doc["model"]["name"], "dexnet-mvcnn32-v1", "{doc}");
+    let mesh = fixtures().join("meshes/box_04x06x10.obj");
+    let o = run_dexnet(&db, &["similar", "--mesh", mesh.to_str().unwrap(), "-k", "1", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+
+    // Asked for, the new default re-embeds every object and rebuilds the index with it.
+    let mut args = vec!["build", "--json", "--model", "dexnet-mvcnn32-v2"];
+    args.extend_from_slice(FAST);
+    let doc = json(&run_dexnet(&db, &args));
+    let embedding =
+        doc["stages"].as_array().unwrap().iter().find(|s| s["stage"] == "embedding").unwrap();
+    assert_eq!(embedding["computed"], 13, "{doc}");
+    assert_eq!(doc["embedding_model"]["default"], true, "{doc}");
+    let stats = json(&run_dexnet(&db, &["stats", "--json"]));
+    assert_eq!(stats["embedding_model"]["name"], "dexnet-mvcnn32-v2", "{stats}");
+    let doc = json(&run_dexnet(&db, &["similar", "meshes/box_04x06x10", "-k", "3", "--json"]));
+    assert_eq!(doc["model"]["name"], "dexnet-mvcnn32-v2", "{doc}");
+    let o = run_dexnet(&db, &["check", "--json"]);
+    assert_eq!(json(&o)["ok"], true, "{}", stdout(&o));
+}

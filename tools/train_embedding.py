@@ -34,7 +34,7 @@ give the same weights (TRAIN_THREADS, default 1, sets the thread count).
 Usage (from the repository root, with torch, onnx and onnxruntime installed; see
 fixtures/models/README.md for the command that made each shipped model):
 
-    python3 tools/train_embedding.py [--val | --cv-fold F] [--epochs 12] [--out FILE.onnx]
+    python3 tools/train_embedding.py [--val | --cv-fold F] [--epochs 20] [--out FILE.onnx]
 """
 
 import argparse
@@ -245,7 +245,7 @@ def main():
     ap.add_argument("--val", action="store_true",
                     help="train on the corpus only and report 1-NN retrieval on the 92 PSB training models")
     ap.add_argument("--no-psb", action="store_true", help="leave the PSB training half out of training")
-    ap.add_argument("--epochs", type=int, default=12)
+    ap.add_argument("--epochs", type=int, default=20)
     ap.add_argument("--arch", default="v1", choices=["v1", "deep", "wide"])
     ap.add_argument("--augment", type=int, default=8, help="copies of each training mesh (copy 0 unrotated)")
     ap.add_argument("--max-angle", type=float, default=20.0)

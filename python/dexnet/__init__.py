@@ -198,8 +198,9 @@ class _Reader:
         self, query: PathLike, k: int = 10, scanned: bool = False
     ) -> Dict[str, Any]:
         """The ``k`` nearest stored objects by shape embedding, nearest first, never the query
-        itself: ``dexnet similar --json``'s document ``{"query", "neighbors": [{"key",
-        "category", "distance"}]}``. ``query`` is a stored key, or a mesh file (a path object,
+        itself: ``dexnet similar --json``'s document ``{"query", "model": {"name", "id"},
+        "neighbors": [{"key", "category", "distance"}]}`` (``model``: the CNN the index was made
+        with). ``query`` is a stored key, or a mesh file (a path object,
         or a string that names no stored object but an existing file), embedded with the
         database's model without changing the database; ``scanned`` keeps a file's scale."""
         key, mesh = self._target(query)

@@ -52,8 +52,10 @@ pub struct Args {
     /// Monte Carlo samples per grasp for P_F (N).
     #[arg(long, default_value_t = 500)]
     samples: usize,
-    /// Another CNN (ONNX file, same input and output shapes as the shipped one) for the embedding
-    /// stage; it becomes the database's model and every embedding is recomputed with it.
+    /// Another CNN for the embedding stage: an ONNX file (same input and output shapes as the
+    /// shipped one) or a compiled-in model's name (dexnet-mvcnn32-v2, the default for new
+    /// databases, or dexnet-mvcnn32-v1); it becomes the database's model and every embedding
+    /// is recomputed with it. Without it a database keeps the model it was embedded with.
     #[arg(long, value_name = "PATH")]
     model: Option<std::path::PathBuf>,
     /// Refit the PCA on every object and rebuild the similarity index.
@@ -184,8 +186,10 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
             .iter()
             .map(|(s, e)| json!({"stage": s, "error": e.to_string()}))
             .collect();
+        let model = crate::pipeline::stages::embedding::ModelSource::of_database(&store.read()?)?;
         let mut doc = json!({"objects": report.objects, "stages": stages, "failed": failed,
-            "errors": errors, "stopped": report.stopped, "seconds": seconds});
+            "errors": errors, "stopped": report.stopped, "seconds": seconds,
+            "embedding_model": {"name": model.name, "id": model.id, "default": model.is_default()}});
         if let Some(s) = &report.shortfalls {
             doc["grasps"] = json!({
                 "wanted": s.wanted, "sampled": s.sampled, "short": s.short, "none": s.none,
@@ -216,6 +220,16 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
                 } else {
                     String::new()
                 }
+            ));
+        }
+        let model = crate::pipeline::stages::embedding::ModelSource::of_database(&store.read()?)?;
+        if !model.is_default() && report.stages.iter().any(|c| c.stage == "embedding") {
+            t.push_str(&format!(
+                "embedding model: {} ({}), this database's; new databases get {}: `--model {}` re-embeds with it\n",
+                model.name,
+                model.id,
+                crate::embed::model::SHIPPED_MODEL_NAME,
+                crate::embed::model::SHIPPED_MODEL_NAME
             ));
         }
         if let Some(s) = short {

@@ -44,8 +44,8 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         super::output::json(&res.document())?;
     } else {
         let mut t = format!(
-            "nearest to {} (distance: Euclidean, between 100-d shape embeddings of rendered depth views; 0 is the same shape, smaller is more alike)\n{:>4}  {:<40} {:<16} {}\n",
-            res.query, "rank", "key", "category", "distance"
+            "nearest to {} (distance: Euclidean, between 100-d shape embeddings of rendered depth views by model {}; 0 is the same shape, smaller is more alike)\n{:>4}  {:<40} {:<16} {}\n",
+            res.query, res.model.0, "rank", "key", "category", "distance"
         );
         for (i, n) in res.neighbors.iter().enumerate() {
             t.push_str(&format!(

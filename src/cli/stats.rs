@@ -74,6 +74,22 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         .filter(|(_, b)| *b > 0)
         .map(|(k, b)| format!("{k} {:.1} MB", *b as f64 / 1e6))
         .collect();
+    let m = &s.embedding_model;
+    let _ = writeln!(
+        t,
+        "model       {} ({}){}",
+        m.name,
+        m.id,
+        if m.default {
+            String::new()
+        } else {
+            format!(
+                ", this database's; new databases get {}: `dexnet build --model {}` re-embeds with it",
+                crate::embed::model::SHIPPED_MODEL_NAME,
+                crate::embed::model::SHIPPED_MODEL_NAME
+            )
+        }
+    );
     let how = if args.exact { "in the file" } else { "of records; --exact for pages in the file" };
     let _ = writeln!(t, "tables      {} ({how})", tables.join(", "));
     super::output::lines(&t)?;

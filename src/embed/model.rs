@@ -47,10 +47,17 @@ pub const ORT_VERSION: &str = "1.31.1";
 pub const INSTALL_HINT: &str = "install it from the repository root with `pip install --target .ort onnxruntime==1.31.1`, \
 or set ORT_DYLIB_PATH to the path of libonnxruntime.so";
 
-/// The model file shipped in `fixtures/models/`, compiled in so the binary always has one.
-pub static SHIPPED_MODEL: &[u8] = include_bytes!("../../fixtures/models/dexnet-mvcnn32-v1.onnx");
+/// The model file shipped in `fixtures/models/`, compiled in so the binary always has one: the
+/// default for new databases.
+pub static SHIPPED_MODEL: &[u8] = include_bytes!("../../fixtures/models/dexnet-mvcnn32-v2.onnx");
 /// The shipped model's name (its file name without the extension).
-pub const SHIPPED_MODEL_NAME: &str = "dexnet-mvcnn32-v1";
+pub const SHIPPED_MODEL_NAME: &str = "dexnet-mvcnn32-v2";
+
+/// Models shipped by earlier releases, as (name, bytes), still compiled in: embeddings are only
+/// comparable under the model that made them, so a database embedded with one of these keeps
+/// using it (and says so) until `build --model` replaces it (issue 17).
+pub static EARLIER_MODELS: &[(&str, &[u8])] =
+    &[("dexnet-mvcnn32-v1", include_bytes!("../../fixtures/models/dexnet-mvcnn32-v1.onnx"))];
 
 /// Why the CNN could not be loaded or run.
 #[derive(Debug, thiserror::Error)]

@@ -15,7 +15,7 @@ pub use super::build::BUILD_PARAMS_KEY;
 use super::options::BuildOptions;
 pub use super::options::SHARD_KEY;
 use super::stage::BuildReport;
-use super::stages::embedding::{MODEL_KEY, shipped_model_id};
+use super::stages::embedding::database_model_id;
 use super::stages::index::{IndexStageError, RefreshReport, refresh_store};
 use crate::store::{Access, ReadTx, Store, StoreError};
 
@@ -327,10 +327,7 @@ pub fn merge(target: &Store, shard: &Store, shard_path: &Path) -> Result<MergeRe
             ours: ours.clone(),
         });
     }
-    let model = |r: &crate::store::ReadTx| -> Result<String, StoreError> {
-        Ok(r.meta_str(MODEL_KEY)?.unwrap_or_else(shipped_model_id))
-    };
-    let (their_model, our_model) = (model(&s)?, model(&target.read()?)?);
+    let (their_model, our_model) = (database_model_id(&s)?, database_model_id(&target.read()?)?);
     if their_model != our_model {
         return Err(MergeError::Parameters {
             path,

@@ -189,6 +189,8 @@ pub enum Query<'a> {
 pub struct SimilarResult {
     /// The key or the file's path.
     pub query: String,
+    /// The name and id of the CNN model the index was made with.
+    pub model: (String, String),
     pub neighbors: Vec<Neighbor>,
 }
 
@@ -201,7 +203,8 @@ impl SimilarResult {
             .iter()
             .map(|n| serde_json::json!({"key": n.key, "category": n.category, "distance": n.distance}))
             .collect();
-        serde_json::json!({"query": self.query, "neighbors": rows})
+        serde_json::json!({"query": self.query, "model": {"name": self.model.0, "id": self.model.1},
+            "neighbors": rows})
     }
 }
 
@@ -230,5 +233,6 @@ pub fn similar(
         }
     };
     let neighbors = sim.nearest(r, &vector, k, exclude)?;
-    Ok(SimilarResult { query: name, neighbors })
+    let model = (sim.record.model_name.clone(), sim.record.model_id.clone());
+    Ok(SimilarResult { query: name, model, neighbors })
 }

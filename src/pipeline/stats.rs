@@ -61,6 +61,17 @@ pub struct Stats {
     /// (redb's page accounting: values larger than a page take a power-of-two run of pages),
     /// which reads every page.
     pub tables: Vec<(&'static str, u64)>,
+    /// The CNN model the database embeds with (the one its embeddings and index were made with).
+    pub embedding_model: EmbeddingModel,
+}
+
+/// Which CNN model a database uses.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct EmbeddingModel {
+    pub name: String,
+    pub id: String,
+    /// Whether it is the model new databases get (`embed::model::SHIPPED_MODEL_NAME`).
+    pub default: bool,
 }
 
 /// The per-object tables and the summary stage whose record each holds.
@@ -118,6 +129,15 @@ pub fn stats(r: &ReadTx, exact: bool) -> Result<Stats, StoreError> {
         best.extend(s.best_pf);
         pf.extend(values);
     }
+    // A model the file names but does not hold is `check`'s to report; stats still answers.
+    let embedding_model = match super::stages::embedding::ModelSource::of_database(r) {
+        Ok(m) => EmbeddingModel { default: m.is_default(), name: m.name, id: m.id },
+        Err(_) => EmbeddingModel {
+            name: "(missing from the file: run `dexnet check`)".into(),
+            id: super::stages::embedding::database_model_id(r).unwrap_or_default(),
+            default: false,
+        },
+    };
     let order = std::iter::once("mesh").chain(super::stages::names());
     let stages = order.map(|s| (s, stage_counts.get(s).copied().unwrap_or(0))).collect();
     Ok(Stats {
@@ -143,6 +163,7 @@ pub fn stats(r: &ReadTx, exact: bool) -> Result<Stats, StoreError> {
                 })
                 .collect()
         },
+        embedding_model,
     })
 }
 

@@ -752,6 +752,16 @@ impl ReadTx {
         }
     }
 
+    /// The model id of the first embedding record in key order, if any (one record read, so
+    /// cheap on any database).
+    pub fn first_embedding_model(&self) -> Result<Option<String>, StoreError> {
+        let Some(t) = open_optional(&self.txn, tables::EMBEDDINGS)? else { return Ok(None) };
+        let Some((k, v)) = t.first()? else { return Ok(None) };
+        let rec: v1::EmbeddingRecord = records::from_bytes(v.value())
+            .map_err(|e| StoreError::corrupt("embeddings", k.value(), e))?;
+        Ok(Some(rec.model_id))
+    }
+
     /// The dataset's similarity index (PCA and HNSW), if built.
     pub fn similarity(&self) -> Result<Option<v1::SimilarityIndexRecord>, StoreError> {
         let Some(t) = open_optional(&self.txn, tables::SIMILARITY)? else { return Ok(None) };

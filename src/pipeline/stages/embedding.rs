@@ -3,14 +3,21 @@
 //! because they depend on the whole dataset.
 //!
 //! Which model: `build --model PATH` names one and makes it the database's model (its bytes are
-//! kept in the `models` table unless it is the shipped one); otherwise the database's model,
-//! or the shipped model for a new database. Embeddings made by another model are recomputed.
+//! kept in the `models` table unless it is compiled in); otherwise the database's model, or the
+//! shipped model for a new database. Embeddings made by another model are recomputed.
+//!
+//! The database's model is the one `meta` names; a database without that key (every database
+//! built with the default model, which needs no record) uses the model its similarity index or
+//! its embeddings were made with, so a database embedded with an earlier shipped model
+//! (`dexnet-mvcnn32-v1`) keeps it rather than being silently re-embedded with the new default.
 
 use std::path::Path;
 use std::sync::Mutex;
 
 use crate::embed::Embedder;
-use crate::embed::model::{CnnModel, ModelError, SHIPPED_MODEL, SHIPPED_MODEL_NAME};
+use crate::embed::model::{
+    CnnModel, EARLIER_MODELS, ModelError, SHIPPED_MODEL, SHIPPED_MODEL_NAME,
+};
 use crate::pipeline::options::BuildOptions;
 use crate::pipeline::stage::{Inputs, Needs, Provenance, Shape, Stage, StageError};
 use crate::records::v1::{EmbeddingRecord, ModelRecord, ObjectRecord};
@@ -44,7 +51,24 @@ impl ModelSource {
         }
     }
 
+    /// The model `build --model` names: an ONNX file, or the name of a compiled-in model
+    /// (`dexnet-mvcnn32-v2`, `dexnet-mvcnn32-v1`) when no such file exists.
     pub fn from_file(path: &Path) -> Result<ModelSource, ModelError> {
+        if !path.exists() {
+            let named = |name: &str, bytes: &'static [u8]| {
+                (path.as_os_str() == name).then(|| ModelSource {
+                    id: crate::embed::pca::short_hash(bytes),
+                    name: name.to_string(),
+                    bytes: bytes.into(),
+                })
+            };
+            let found = std::iter::once((SHIPPED_MODEL_NAME, SHIPPED_MODEL))
+                .chain(EARLIER_MODELS.iter().copied())
+                .find_map(|(name, bytes)| named(name, bytes));
+            if let Some(m) = found {
+                return Ok(m);
+            }
+        }
         let bytes = std::fs::read(path)
             .map_err(|source| ModelError::Read { path: path.to_path_buf(), source })?;
         let name = path
@@ -53,11 +77,30 @@ impl ModelSource {
         Ok(ModelSource { id: crate::embed::pca::short_hash(&bytes), name, bytes: bytes.into() })
     }
 
-    /// The database's model: the one its `meta` names, else the shipped one.
-    pub fn of_database(r: &ReadTx) -> Result<ModelSource, StoreError> {
-        let Some(id) = r.meta_str(MODEL_KEY)? else { return Ok(ModelSource::shipped()) };
+    /// A model compiled into dexnet (the shipped one or an earlier one), by id.
+    pub fn built_in(id: &str) -> Option<ModelSource> {
         if id == shipped_model_id() {
-            return Ok(ModelSource::shipped());
+            return Some(ModelSource::shipped());
+        }
+        EARLIER_MODELS.iter().find(|(_, bytes)| crate::embed::pca::short_hash(bytes) == id).map(
+            |(name, bytes)| ModelSource {
+                id: id.to_string(),
+                name: (*name).to_string(),
+                bytes: (*bytes).into(),
+            },
+        )
+    }
+
+    /// Whether this is the model new databases get.
+    pub fn is_default(&self) -> bool {
+        self.id == shipped_model_id()
+    }
+
+    /// The database's model ([`database_model_id`]): compiled in, or from the `models` table.
+    pub fn of_database(r: &ReadTx) -> Result<ModelSource, StoreError> {
+        let id = database_model_id(r)?;
+        if let Some(m) = ModelSource::built_in(&id) {
+            return Ok(m);
         }
         match r.model(&id)? {
             Some(m) => {
@@ -73,7 +116,7 @@ impl ModelSource {
             None => Err(StoreError::corrupt(
                 "meta",
                 MODEL_KEY,
-                format!("names model {id}, which is not in the models table"),
+                format!("names model {id}, which is neither compiled in nor in the models table"),
             )),
         }
     }
@@ -83,17 +126,15 @@ impl ModelSource {
     }
 }
 
-/// Makes `model` the database's model (a no-op when it already is).
+/// Makes `model` the database's model (a no-op when it already is, so a database that needs no
+/// record gets none).
 pub fn set_model(store: &Store, model: &ModelSource) -> Result<(), StoreError> {
     let r = store.read()?;
-    if r.meta_str(MODEL_KEY)?.as_deref() == Some(model.id.as_str()) {
+    if database_model_id(&r)? == model.id {
         return Ok(());
     }
-    if r.meta_str(MODEL_KEY)?.is_none() && model.id == shipped_model_id() {
-        return Ok(()); // the default needs no record
-    }
     let mut tx = store.write()?;
-    if model.id != shipped_model_id() {
+    if ModelSource::built_in(&model.id).is_none() {
         tx.put_model(&ModelRecord {
             id: model.id.clone(),
             name: model.name.clone(),
@@ -154,9 +195,18 @@ pub struct EmbeddingParams {
     pub algorithm: u32,
 }
 
-/// The database's model id (from `meta`, else the shipped model's).
-fn database_model_id(r: &ReadTx) -> Result<String, StoreError> {
-    Ok(r.meta_str(MODEL_KEY)?.unwrap_or_else(shipped_model_id))
+/// The database's model id: the one `meta` names; without that key, the model of its similarity
+/// index, else of its first embedding record; the shipped model's for a database with neither.
+/// The key is written only when a build changes the model, so an old database whose records
+/// were made by an earlier default keeps naming that model.
+pub fn database_model_id(r: &ReadTx) -> Result<String, StoreError> {
+    if let Some(id) = r.meta_str(MODEL_KEY)? {
+        return Ok(id);
+    }
+    if let Some(sim) = r.similarity()? {
+        return Ok(sim.model_id);
+    }
+    Ok(r.first_embedding_model()?.unwrap_or_else(shipped_model_id))
 }
 
 pub struct Embedding;
