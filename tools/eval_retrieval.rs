@@ -360,11 +360,11 @@ fn run_corpus(
     let all: Vec<usize> = (0..n).collect();
     let d2s: Vec<Vec<f32>> = objects.iter().map(|o| o.d2.clone()).collect();
     println!("{:<44} {:>6.1}%", "d2 (leave-one-out)", 100.0 * score(&d2s, &all) as f64 / n as f64);
-    for m in 0..compared {
+    for (m, model) in models.iter().enumerate().take(compared) {
         let embedded = pca_embed(&objects.iter().map(|o| &o.pooled[m]).collect::<Vec<_>>())?;
         println!(
             "{:<44} {:>6.1}%",
-            format!("{} (leave-one-out)", models[m].name()),
+            format!("{} (leave-one-out)", model.name()),
             100.0 * score(&embedded, &all) as f64 / n as f64
         );
     }
