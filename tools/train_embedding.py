@@ -32,9 +32,14 @@ views are a function of the meshes, so a rerun with the same versions and thread
 give the same weights (TRAIN_THREADS, default 1, sets the thread count).
 
 Usage (from the repository root, with torch, onnx and onnxruntime installed; see
-fixtures/models/README.md for the command that made each shipped model):
+fixtures/models/README.md for the figures of each shipped model):
 
     python3 tools/train_embedding.py [--val | --cv-fold F] [--epochs 20] [--out FILE.onnx]
+
+The shipped `dexnet-mvcnn32-v2` is `TRAIN_THREADS=1 python3 tools/train_embedding.py --out
+fixtures/models/dexnet-mvcnn32-v2.onnx` (every option at its default); its fold models for
+tools/eval_retrieval.rs `--corpus` add `--cv-fold F` for F = 0, 1, 2. v1 came from this script as
+it was before issue 17 (`git show 3fba9c0:tools/train_embedding.py`).
 """
 
 import argparse
