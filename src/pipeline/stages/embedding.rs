@@ -7,8 +7,8 @@
 //! shipped model for a new database. Embeddings made by another model are recomputed.
 //!
 //! The database's model is the one `meta` names; a database without that key (every database
-//! built with the default model, which needs no record) uses the model its similarity index or
-//! its embeddings were made with, so a database embedded with an earlier shipped model
+//! built with the default model, which needs no record) uses the model its embeddings (or, with
+//! none, its similarity index) were made with, so a database embedded with an earlier shipped model
 //! (`dexnet-mvcnn32-v1`) keeps it rather than being silently re-embedded with the new default.
 
 use std::path::Path;
@@ -195,18 +195,20 @@ pub struct EmbeddingParams {
     pub algorithm: u32,
 }
 
-/// The database's model id: the one `meta` names; without that key, the model of its similarity
-/// index, else of its first embedding record; the shipped model's for a database with neither.
-/// The key is written only when a build changes the model, so an old database whose records
-/// were made by an earlier default keeps naming that model.
+/// The database's model id: the one `meta` names; without that key, the model of its first
+/// embedding record, else of its similarity index; the shipped model's for a database with
+/// none of them. The key is written only when a build changes the model, so an old database
+/// whose records were made by an earlier default keeps naming that model. (The embedding record
+/// comes first because it is small: the build asks once per object, and the index record holds
+/// the whole graph.)
 pub fn database_model_id(r: &ReadTx) -> Result<String, StoreError> {
     if let Some(id) = r.meta_str(MODEL_KEY)? {
         return Ok(id);
     }
-    if let Some(sim) = r.similarity()? {
-        return Ok(sim.model_id);
+    if let Some(id) = r.first_embedding_model()? {
+        return Ok(id);
     }
-    Ok(r.first_embedding_model()?.unwrap_or_else(shipped_model_id))
+    Ok(r.similarity()?.map_or_else(shipped_model_id, |sim| sim.model_id))
 }
 
 pub struct Embedding;
