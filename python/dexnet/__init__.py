@@ -221,7 +221,8 @@ class _Reader:
         """Robust grasp planning on one object (``dexnet plan --json``'s document): policy
         ``dexnet`` (correlated, priors from the ``neighbors`` nearest objects), ``thompson`` or
         ``uniform``; ``iterations`` quality samples; ``bandwidths`` (C_g, C_d, C_s) default to
-        those ``dexnet experiment`` stored; ``grasps`` candidates are sampled when the object
+        those ``dexnet experiment`` stored, and the Dex-Net policy shares evidence as it chose
+        (the document's ``update_scale`` and ``prior_cap``); ``grasps`` candidates are sampled when the object
         has none stored (and for a mesh file); ``top`` ranked grasps are returned (None: all).
         ``query`` is a key or a mesh file, as for :meth:`similar`."""
         key, mesh = self._target(query)
