@@ -68,9 +68,10 @@ pub struct Args {
     /// (`none`: uncapped, the paper). `tune` chooses the cap too.
     #[arg(long, default_value = "none", value_name = "none|C")]
     prior_cap: String,
-    /// Validation objects and trials per object for `--update-scale tune`.
+    /// Validation objects `--update-scale tune` runs the bandit on.
     #[arg(long, default_value_t = 50)]
     tune_objects: usize,
+    /// Seeded runs per validation object and setting for `--update-scale tune`.
     #[arg(long, default_value_t = 5)]
     tune_trials: usize,
     /// Extra Dex-Net curves with every bandwidth times each factor (the paper's Fig. 8:
