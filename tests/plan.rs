@@ -373,6 +373,15 @@ fn experiment_runs_prior_sets_and_sensitivity_and_stores_the_tuned_update_scale(
         best[0]
     );
     assert_eq!(digest(&db), before, "relabelling changed the database");
-    let o = run_dexnet(&db, &["experiment", "--uncertainty", "medium", "--out", "x"]);
-    assert!(stderr(&o).contains("--uncertainty medium"), "{}", stderr(&o));
+    for bad in [
+        vec!["--uncertainty", "medium"],
+        vec!["--uncertainty", "0.01,0.2,x"],
+        vec!["--prior-cap", "4"],
+    ] {
+        let mut args = vec!["experiment", "--out", "x"];
+        args.extend_from_slice(&bad);
+        let o = run_dexnet(&db, &args);
+        assert_eq!(o.status.code(), Some(1), "{bad:?}");
+        assert!(stderr(&o).contains(&format!("{} {}", bad[0], bad[1])), "{}", stderr(&o));
+    }
 }

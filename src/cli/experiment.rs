@@ -113,6 +113,10 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         },
     };
     let sharing = match args.update_scale.trim() {
+        "tune" if prior_cap.is_finite() => bail!(
+            "--prior-cap {}: `--update-scale tune` chooses the cap too; give --update-scale S to fix both",
+            args.prior_cap
+        ),
         "tune" => None,
         s => match s.parse::<f64>() {
             Ok(v) if (0.0..=1.0).contains(&v) => {
@@ -131,7 +135,7 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         Some(u) => u,
         None => {
             let v: Vec<f64> =
-                args.uncertainty.split(',').filter_map(|x| x.trim().parse().ok()).collect();
+                args.uncertainty.split(',').map(|x| x.trim().parse().unwrap_or(f64::NAN)).collect();
             if v.len() != 3 || v.iter().any(|x| !(x.is_finite() && *x >= 0.0)) {
                 bail!(
                     "--uncertainty {}: give low, default, high or three non-negative numbers sigma_t,sigma_r,sigma_gamma",
