@@ -99,18 +99,7 @@ fn held_out(models: &[(String, String)], fold: usize) -> Vec<bool> {
 fn loo_1nn(vectors: &[Vec<f32>], labels: &[&str]) -> f64 {
     let mut correct = 0;
     for i in 0..vectors.len() {
-        let mut best = (f64::INFINITY, usize::MAX);
-        for j in 0..vectors.len() {
-            if i == j {
-                continue;
-            }
-            let d: f64 =
-                vectors[i].iter().zip(&vectors[j]).map(|(a, b)| ((a - b) as f64).powi(2)).sum();
-            if d < best.0 {
-                best = (d, j);
-            }
-        }
-        correct += (labels[best.1] == labels[i]) as usize;
+        correct += labels.get(nearest(vectors, i)).is_some_and(|l| *l == labels[i]) as usize;
     }
     correct as f64 / vectors.len() as f64
 }

@@ -455,6 +455,23 @@ fn mean_on_grid(diff: impl Fn(usize) -> f64, grid: &[usize]) -> f64 {
     grid.iter().map(|&t| diff(t - 1)).sum::<f64>() / grid.len().max(1) as f64
 }
 
+/// Per iteration, the mean over `runs` runs and its standard error (sample standard deviation
+/// over runs / sqrt(runs); 0 for fewer than two runs), from the sums and sums of squares.
+fn mean_and_stderr(sum: &[f64], sum_sq: &[f64], runs: usize) -> (Vec<f64>, Vec<f64>) {
+    let n = runs.max(1) as f64;
+    sum.iter()
+        .zip(sum_sq)
+        .map(|(s, q)| {
+            let m = s / n;
+            if runs < 2 {
+                return (m, 0.0);
+            }
+            let var = ((q - n * m * m) / (n - 1.0)).max(0.0);
+            (m, (var / n).sqrt())
+        })
+        .unzip()
+}
+
 /// A test or validation object ready to run: its planning inputs, the P_F values its
 /// normalised curves are measured against, and the sampling parameters.
 struct Prepared {
@@ -633,18 +650,7 @@ pub fn tune_update_scale(
         return Err(PlanSetupError::Plan(crate::planner::PlanError::NoValidationData));
     }
     let n = runs as f64;
-    let ts: Vec<f64> = sum[0].iter().map(|x| x / n).collect();
-    let ts_se: Vec<f64> = sum[0]
-        .iter()
-        .zip(&sum_sq)
-        .map(|(s, q)| {
-            if runs < 2 {
-                return 0.0;
-            }
-            let m = s / n;
-            (((q - n * m * m) / (n - 1.0)).max(0.0) / n).sqrt()
-        })
-        .collect();
+    let (ts, ts_se) = mean_and_stderr(&sum[0], &sum_sq, runs);
     let grid = log_grid(t_max);
     let scores: Vec<ScaleScore> = grid_sharing
         .iter()
@@ -849,25 +855,8 @@ pub fn run(
         });
     }
     progress.finish();
-    let n = runs.max(1) as f64;
-    let mean: Vec<Vec<f64>> = sum.iter().map(|s| s.iter().map(|x| x / n).collect()).collect();
-    let stderr: Vec<Vec<f64>> = sum
-        .iter()
-        .zip(&sum_sq)
-        .map(|(s, q)| {
-            s.iter()
-                .zip(q)
-                .map(|(s, q)| {
-                    if runs < 2 {
-                        return 0.0;
-                    }
-                    let m = s / n;
-                    let var = ((q - n * m * m) / (n - 1.0)).max(0.0);
-                    (var / n).sqrt()
-                })
-                .collect()
-        })
-        .collect();
+    let (mean, stderr): (Vec<Vec<f64>>, Vec<Vec<f64>>) =
+        sum.iter().zip(&sum_sq).map(|(s, q)| mean_and_stderr(s, q, runs)).unzip();
     Ok(ExperimentResult {
         split,
         bandwidths,
