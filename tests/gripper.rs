@@ -62,7 +62,8 @@ fn a_gripper_change_recomputes_the_approaches_only_and_marks_wide_grasps() {
             assert_eq!(a.params.gripper, "panda");
             // Marked, not dropped: one approach record per grasp, in order.
             assert_eq!(a.approaches.len(), g.grasps.len());
-            for (gr, ap) in g.grasps.iter().zip(&a.approaches) {
+            let labels = &g.quality.as_ref().expect("labelled").labels;
+            for ((gr, ap), label) in g.grasps.iter().zip(&a.approaches).zip(labels) {
                 assert_eq!(ap.fits, gr.width <= 0.08, "{key} grasp {}", gr.id);
                 n_wide += !ap.fits as usize;
                 if !ap.fits {
@@ -71,8 +72,11 @@ fn a_gripper_change_recomputes_the_approaches_only_and_marks_wide_grasps() {
                 if let Some(b) = ap.best {
                     assert_eq!(ap.free >> b & 1, 1);
                 }
-                // The hand can only make a grasp less robust, sample for sample.
+                // The hand can only make a grasp less robust, sample for sample: its count is
+                // the quality stage's (same samples, same jaws) less the samples it misses.
                 assert!(ap.hand_successes <= ap.hand_samples);
+                assert!(ap.hand_successes <= label.successes, "{key} grasp {}", gr.id);
+                assert_eq!(ap.hand_samples, label.samples);
             }
         }
         assert!(n_wide > 0, "the mug and the box have grasps wider than the Panda opens");

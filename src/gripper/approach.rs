@@ -29,6 +29,7 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 use crate::math::{Matrix3, Point3, Real, Vector3, tangent_basis};
+use crate::sdf::bound::LowerBound;
 use crate::sdf::{GridValues, SdfView};
 
 use super::{HandBox, HandModel};
@@ -54,6 +55,11 @@ pub trait Field {
     fn distance(&self, p: &Point3) -> Real;
     /// Largest overestimate of the distance anywhere (0 for an exact field).
     fn slack(&self) -> Real;
+    /// A lower bound of [`Self::distance`] that is cheaper to read, if the field has one: the
+    /// walk then skips the lookup wherever the bound already decides, with the same answer.
+    fn lower_bound(&self, _p: &Point3) -> Option<Real> {
+        None
+    }
 }
 
 impl<V: ?Sized + GridValues> Field for SdfView<'_, V> {
@@ -63,6 +69,36 @@ impl<V: ?Sized + GridValues> Field for SdfView<'_, V> {
     /// `sdf::compute`'s far field is at most half a voxel over the truth.
     fn slack(&self) -> Real {
         0.5 * self.voxel_size()
+    }
+}
+
+/// A grid with its [`LowerBound`]: the same distances as the grid, read faster. Most of a hand
+/// walk's lookups only confirm that a block is far from the surface; the bound (a byte per
+/// 2^3 cells, resident in the L2 cache) answers those, and the grid's eight scattered values
+/// are read only where the answer is close. Results are identical to the plain grid's.
+pub struct BoundedGrid<'a, V: ?Sized + GridValues> {
+    view: SdfView<'a, V>,
+    bound: Option<LowerBound>,
+}
+
+impl<'a, V: ?Sized + GridValues> BoundedGrid<'a, V> {
+    /// The grid with its bound, made now (one pass over the values) when `bound` is true, as it
+    /// is for any hand with points to walk; without it, the plain grid.
+    pub fn new(view: SdfView<'a, V>, bound: bool) -> Self {
+        BoundedGrid { view, bound: bound.then(|| LowerBound::new(&view)) }
+    }
+}
+
+impl<V: ?Sized + GridValues> Field for BoundedGrid<'_, V> {
+    fn distance(&self, p: &Point3) -> Real {
+        self.view.value(p)
+    }
+    fn slack(&self) -> Real {
+        self.view.slack()
+    }
+    #[inline]
+    fn lower_bound(&self, p: &Point3) -> Option<Real> {
+        self.bound.as_ref().map(|b| b.at(&self.view, p))
     }
 }
 
@@ -140,6 +176,16 @@ impl HandSamples {
         self.faces.is_empty()
     }
 
+    /// Every point, relative to the fingertip centre (for references that visit them all).
+    #[cfg(test)]
+    fn points(&self) -> impl Iterator<Item = Vector3> + '_ {
+        self.faces.iter().flat_map(|f| {
+            (0..f.nu).flat_map(move |u| {
+                (0..f.nv).map(move |v| f.origin + f.du * u as Real + f.dv * v as Real)
+            })
+        })
+    }
+
     fn add_box(&mut self, b: &HandBox, spacing: Real) {
         for axis in 0..3 {
             let (u, w) = ((axis + 1) % 3, (axis + 2) % 3);
@@ -173,9 +219,13 @@ impl HandSamples {
         cap: Real,
         stop: Option<Real>,
     ) -> Real {
-        let mut walk = Walk { field, tcp, rot, slack: field.slack(), best: cap, stop };
+        let mut walk = Walk { field, slack: field.slack(), best: cap, stop };
         for f in &self.faces {
-            if walk.block(f, [0, f.nu], [0, f.nv]) {
+            let (du, dv) = (rot * f.du, rot * f.dv);
+            let placed =
+                Placed { origin: tcp + rot * f.origin, du, dv, lu: du.norm(), lv: dv.norm() };
+            let root = Block { u: [0, f.nu], v: [0, f.nv] };
+            if walk.probe(&placed, &root).is_some_and(|d| walk.visit(&placed, root, d)) {
                 break;
             }
         }
@@ -196,44 +246,101 @@ impl HandSamples {
 
 struct Walk<'a, F: Field + ?Sized> {
     field: &'a F,
-    tcp: &'a Point3,
-    rot: &'a Matrix3,
     slack: Real,
     best: Real,
     stop: Option<Real>,
 }
 
+/// A face placed in the object frame: its first point and its two steps, turned and moved.
+struct Placed {
+    origin: Point3,
+    du: Vector3,
+    dv: Vector3,
+    /// Step lengths (the steps are perpendicular, so a block's half diagonal needs no product).
+    lu: Real,
+    lv: Real,
+}
+
+/// A block of points `u` in `[u0, u1)`, `v` in `[v0, v1)` of a face.
+#[derive(Clone, Copy)]
+struct Block {
+    u: [u32; 2],
+    v: [u32; 2],
+}
+
+impl Block {
+    fn is_leaf(&self) -> bool {
+        self.u[1] - self.u[0] == 1 && self.v[1] - self.v[0] == 1
+    }
+    /// Half extents in steps.
+    fn half(&self) -> (Real, Real) {
+        (0.5 * (self.u[1] - self.u[0] - 1) as Real, 0.5 * (self.v[1] - self.v[0] - 1) as Real)
+    }
+}
+
 impl<F: Field + ?Sized> Walk<'_, F> {
-    /// Visits points `u` in `[u0, u1)`, `v` in `[v0, v1)` of face `f`; true to stop.
-    fn block(&mut self, f: &Face, [u0, u1]: [u32; 2], [v0, v1]: [u32; 2]) -> bool {
-        let (cu, cv) = (0.5 * (u0 + u1 - 1) as Real, 0.5 * (v0 + v1 - 1) as Real);
-        let c = f.origin + f.du * cu + f.dv * cv;
-        let d = self.field.distance(&(self.tcp + self.rot * c));
-        if u1 - u0 == 1 && v1 - v0 == 1 {
+    /// The centre of block `b` and its half diagonal.
+    #[inline]
+    fn centre(f: &Placed, b: &Block) -> (Point3, Real) {
+        let (cu, cv) = (0.5 * (b.u[0] + b.u[1] - 1) as Real, 0.5 * (b.v[0] + b.v[1] - 1) as Real);
+        let (hu, hv) = b.half();
+        let r = ((hu * f.lu).powi(2) + (hv * f.lv).powi(2)).sqrt();
+        (f.origin + f.du * cu + f.dv * cv, r)
+    }
+
+    /// The exact distance at block `b`'s centre, or `None` when the field's lower bound there
+    /// already shows the block cannot lower `best` (nor, for a point, reach `stop`). `best`
+    /// only falls during a walk, so a block cleared now would be cleared at its visit too; and
+    /// the exact value is at least the bound, so it would have cleared it as well.
+    #[inline]
+    fn probe(&self, f: &Placed, b: &Block) -> Option<Real> {
+        let (p, r) = Self::centre(f, b);
+        if let Some(lb) = self.field.lower_bound(&p) {
+            let clear = if b.is_leaf() {
+                lb >= self.best && self.stop.is_none_or(|s| lb >= s)
+            } else {
+                lb - r - self.slack >= self.best
+            };
+            if clear {
+                return None;
+            }
+        }
+        Some(self.field.distance(&p))
+    }
+
+    /// Visits block `b` of face `f`, whose centre value `d` was probed; true to stop. Both
+    /// halves of a split block are probed before either is visited, so their two lookups are
+    /// in flight together; the halves are then visited in order, each tested against the best
+    /// value as it stands then, so the walk takes the path it would one block at a time.
+    fn visit(&mut self, f: &Placed, b: Block, d: Real) -> bool {
+        if b.is_leaf() {
             if d < self.best {
                 self.best = d;
             }
             return self.stop.is_some_and(|s| d < s);
         }
-        let radius =
-            (f.du * (0.5 * (u1 - u0 - 1) as Real) + f.dv * (0.5 * (v1 - v0 - 1) as Real)).norm();
-        if d - radius - self.slack >= self.best {
+        let (_, r) = Self::centre(f, &b);
+        if d - r - self.slack >= self.best {
             return false;
         }
-        if (u1 - u0) as Real * f.du.norm() >= (v1 - v0) as Real * f.dv.norm() && u1 - u0 > 1 {
+        let ([u0, u1], [v0, v1]) = (b.u, b.v);
+        let (x, y) = if (u1 - u0) as Real * f.lu >= (v1 - v0) as Real * f.lv && u1 - u0 > 1 {
             let m = (u0 + u1) / 2;
-            self.block(f, [u0, m], [v0, v1]) || self.block(f, [m, u1], [v0, v1])
+            (Block { u: [u0, m], v: b.v }, Block { u: [m, u1], v: b.v })
         } else {
             let m = (v0 + v1) / 2;
-            self.block(f, [u0, u1], [v0, m]) || self.block(f, [u0, u1], [m, v1])
-        }
+            (Block { u: b.u, v: [v0, m] }, Block { u: b.u, v: [m, v1] })
+        };
+        let (dx, dy) = (self.probe(f, &x), self.probe(f, &y));
+        dx.is_some_and(|d| self.visit(f, x, d)) || dy.is_some_and(|d| self.visit(f, y, d))
     }
 }
 
 /// One grasp's approaches.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Approaches {
-    /// Bit `i`: the approach of angle `i` is collision-free.
+    /// Bit `i`: the approach of angle `i` is collision-free (no hand point closer than the
+    /// margin).
     pub free: u64,
     /// The chosen free angle: the largest clearance (capped at [`CLEARANCE_CAP`]), then the
     /// nearest to angle 0.
@@ -274,33 +381,42 @@ pub fn search<F: Field + ?Sized>(
         return Approaches { free: 0, best: None, clearance: 0.0, fits: false };
     }
     let tcp = Point3::from(*center);
+    let pose = |i: u32| hand_rotation(axis, &approach_at(center, axis, i, n));
+    // Which angles are free: a walk per angle that stops at its first point closer than the
+    // margin, and otherwise proves every point clear of it (blocks farther than the margin are
+    // skipped whole, so this is the cheapest walk).
     let mut free = 0u64;
-    let mut best: Option<(u32, Real)> = None;
     let mut least_bad = Real::NEG_INFINITY;
-    let rank = |i: u32| i.min(n - i);
     for i in 0..n {
-        let a = approach_at(center, axis, i, n);
-        // A colliding angle stops at its first point closer than the margin.
-        let rot = hand_rotation(axis, &a);
-        let c = samples.clearance(field, &tcp, &rot, CLEARANCE_CAP, Some(params.margin));
-        least_bad = least_bad.max(c);
-        if c > params.margin {
+        let c = samples.clearance(field, &tcp, &pose(i), params.margin, Some(params.margin));
+        if c >= params.margin {
             free |= 1 << i;
-            let better = match best {
-                None => true,
-                Some((j, cj)) => c > cj || (c == cj && rank(i) < rank(j)),
-            };
-            if better {
-                best = Some((i, c));
-            }
+        } else {
+            least_bad = least_bad.max(c);
         }
     }
-    Approaches {
-        free,
-        best: best.map(|b| b.0),
-        clearance: best.map_or(least_bad, |b| b.1),
-        fits: true,
+    if free == 0 {
+        return Approaches { free, best: None, clearance: least_bad, fits: true };
     }
+    // The best free angle: the largest clearance capped at CLEARANCE_CAP, ties to the nearest
+    // to angle 0, then the lower angle. Angles are tried in that order of preference, and each
+    // walk stops as soon as it sees a point closer than the best clearance so far (it cannot
+    // win); after an angle at the cap, none can.
+    let mut order: Vec<u32> = (0..n).filter(|i| free >> i & 1 == 1).collect();
+    order.sort_by_key(|&i| (i.min(n - i), i));
+    let mut best: Option<(u32, Real)> = None;
+    for i in order {
+        let stop = best.map_or(params.margin, |(_, c)| c);
+        let c = samples.clearance(field, &tcp, &pose(i), CLEARANCE_CAP, Some(stop));
+        if best.is_none_or(|(_, cb)| c > cb) {
+            best = Some((i, c));
+        }
+        if c >= CLEARANCE_CAP {
+            break;
+        }
+    }
+    let (i, c) = best.expect("a free angle");
+    Approaches { free, best: Some(i), clearance: c, fits: true }
 }
 
 #[cfg(test)]
@@ -413,6 +529,74 @@ mod tests {
         let a = approach_at(&Vector3::zeros(), &Vector3::x(), out.best.unwrap(), 36);
         assert!(a.y.abs() > 1.0 - 1e-9, "{a:?}");
         approx::assert_abs_diff_eq!(out.clearance, CLEARANCE_CAP, epsilon = 1e-12);
+    }
+
+    #[test]
+    fn the_search_on_a_real_grid_matches_visiting_every_point() {
+        // The demo mug's grid and antipodal grasps, for every shipped hand: the walk (with the
+        // grid's lower bound, and without it) against the reference that reads every hand point
+        // at every angle: free means no point closer than the margin; the best is the largest
+        // clearance capped at CLEARANCE_CAP, ties to the angle nearest 0.
+        use crate::pipeline::options::{BuildOptions, object_rng};
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/meshes/mug_r04_h10.obj");
+        let mesh = crate::mesh::import::obj::parse(&std::fs::read(path).unwrap()).unwrap();
+        let can = crate::mesh::preprocess::canonicalize(&mesh, true).unwrap();
+        let grid =
+            crate::sdf::compute(&can.mesh, &crate::sdf::SdfParams { dim: 64, padding: 5 }).unwrap();
+        let view = grid.view();
+        let opts = BuildOptions::default();
+        let mut rng = object_rng(0, &[0; 32], "grasps", 0);
+        let sampled = crate::grasp::antipodal::sample(
+            &can.mesh,
+            &view,
+            &opts.gripper,
+            &opts.sampler,
+            &mut rng,
+        );
+        assert!(sampled.grasps.len() > 20);
+        let bounded = BoundedGrid::new(view, true);
+        let params = ApproachParams::default();
+        let mut free_seen = 0;
+        for name in ["panda", "robotiq-2f85", "yumi"] {
+            let m = HandModel::shipped(name).unwrap();
+            let opening = m.opening(opts.gripper.max_width);
+            let s = HandSamples::new(&m, opening, &params);
+            let pts: Vec<Vector3> = s.points().collect();
+            for g in sampled.grasps.iter().take(40) {
+                let (c, a, w) = (g.grasp.center.coords, g.grasp.axis, g.width);
+                let walk = search(&view, &s, opening, &c, &a, w, &params);
+                assert_eq!(search(&bounded, &s, opening, &c, &a, w, &params), walk);
+                if !(w <= opening) {
+                    assert!(!walk.fits);
+                    continue;
+                }
+                let n = params.angles;
+                let mut best: Option<(u32, Real)> = None;
+                let mut free = 0u64;
+                for i in 0..n {
+                    let rot = hand_rotation(&a, &approach_at(&c, &a, i, n));
+                    let d = pts
+                        .iter()
+                        .map(|p| view.value(&(g.grasp.center + rot * p)))
+                        .fold(Real::INFINITY, Real::min);
+                    if d >= params.margin {
+                        free |= 1 << i;
+                        let d = d.min(CLEARANCE_CAP);
+                        let r = |i: u32| i.min(n - i);
+                        if best.is_none_or(|(j, dj)| d > dj || (d == dj && r(i) < r(j))) {
+                            best = Some((i, d));
+                        }
+                    }
+                }
+                assert_eq!(walk.free, free, "{name}");
+                assert_eq!(walk.best, best.map(|b| b.0), "{name}");
+                if let Some((_, d)) = best {
+                    free_seen += 1;
+                    approx::assert_abs_diff_eq!(walk.clearance, d, epsilon = 1e-12);
+                }
+            }
+        }
+        assert!(free_seen > 5, "{free_seen}");
     }
 
     #[test]

@@ -140,25 +140,40 @@ pub fn robust_closure<V: ?Sized + GridValues, R: Rng>(
 /// Robustness with the hand: Z of N samples where the perturbed hand reaches the grasp
 /// (`reaches(perturbed grasp, turn)` with `turn` from [`perturb_pose`]) and the jaws then close in
 /// force closure. It draws the same stream as [`robust_closure`], so with a `reaches` that is
-/// always true the two agree sample for sample; the jaws close only for samples the hand reaches.
+/// always true the two agree sample for sample.
+///
+/// `known`: [`robust_closure`]'s count for the same grasp, parameters and stream, when the
+/// caller has it (the quality stage's label). Then only the samples the hand does not reach
+/// are closed, and those that would have held are taken off `known`; without it, the samples
+/// the hand reaches are closed and counted. Both give the same answer; `reaches` runs for every
+/// sample either way, the closures for fewer with `known`.
 pub fn robust_closure_with_hand<V: ?Sized + GridValues, R: Rng>(
     sdf: &SdfView<'_, V>,
     grasp: &Grasp,
     params: &RobustParams,
     rng: &mut R,
     reaches: impl Fn(&Grasp, &Matrix3) -> bool,
+    known: Option<u32>,
 ) -> (u32, u32) {
-    let mut z = 0;
+    let holds = |g: &Grasp, mu: Real| match close_jaws(sdf, g, &params.gripper) {
+        Ok([a, b]) => super::grasp_force_closure(&a, &b, mu, &params.wrench).unwrap_or(false),
+        Err(_) => false,
+    };
+    let mut z = 0u32;
+    let mut lost = 0u32;
     for _ in 0..params.samples {
         let (g, mu, turn) = perturb_pose(grasp, params.friction, &params.uncertainty, rng);
-        if !reaches(&g, &turn) {
-            continue;
+        let reached = reaches(&g, &turn);
+        match known {
+            Some(_) if !reached => lost += holds(&g, mu) as u32,
+            None if reached => z += holds(&g, mu) as u32,
+            _ => {}
         }
-        z += match close_jaws(sdf, &g, &params.gripper) {
-            Ok([a, b]) => super::grasp_force_closure(&a, &b, mu, &params.wrench).unwrap_or(false),
-            Err(_) => false,
-        } as u32;
     }
+    let z = match known {
+        Some(k) => k.saturating_sub(lost),
+        None => z,
+    };
     (z, params.samples as u32)
 }
 
@@ -215,9 +230,17 @@ mod tests {
         let mut b = rand_chacha::ChaCha8Rng::seed_from_u64(3);
         let plain = robust_closure(&view, &g, &p, &mut a);
         assert!(plain.0 > 0);
-        assert_eq!(robust_closure_with_hand(&view, &g, &p, &mut b, |_, _| true), plain);
+        assert_eq!(robust_closure_with_hand(&view, &g, &p, &mut b, |_, _| true, None), plain);
         let mut c = rand_chacha::ChaCha8Rng::seed_from_u64(3);
-        assert_eq!(robust_closure_with_hand(&view, &g, &p, &mut c, |_, _| false), (0, 60));
+        assert_eq!(robust_closure_with_hand(&view, &g, &p, &mut c, |_, _| false, None), (0, 60));
+        // Given the plain count, closing only the samples the hand misses gives the same count
+        // as closing those it reaches, for a hand that misses about half of them.
+        let half = |q: &Grasp, _: &Matrix3| q.center.x > 0.0;
+        let mut d = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let mut e = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let direct = robust_closure_with_hand(&view, &g, &p, &mut d, half, None);
+        assert!(direct.0 > 0 && direct.0 < plain.0, "{direct:?} of {plain:?}");
+        assert_eq!(robust_closure_with_hand(&view, &g, &p, &mut e, half, Some(plain.0)), direct);
         // The turn is a rotation carrying the grasp's axis onto the perturbed one.
         let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(4);
         for _ in 0..20 {

@@ -32,6 +32,7 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
 
 mod band;
+pub mod bound;
 mod bvh;
 pub mod compact;
 pub mod io;

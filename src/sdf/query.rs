@@ -175,6 +175,12 @@ impl<'a, V: ?Sized + GridValues> SdfView<'a, V> {
         self.values.get((i * d + j) * d + k)
     }
 
+    /// The trilinear cell (its lowest corner) [`Self::value`] reads for a finite `p`.
+    #[inline]
+    pub(crate) fn cell_of(&self, p: &Point3) -> [usize; 3] {
+        self.locate(p).0
+    }
+
     /// Grid coordinates of `p`, clamped into the box, and the clamping offset `p - q` (metres).
     #[inline(always)]
     fn locate(&self, p: &Point3) -> ([usize; 3], [Real; 3], Vector3, bool) {

@@ -6,9 +6,11 @@
 //!
 //! The hand-aware P_F lives here, not in the quality stage, so that `generic`'s labels stay
 //! byte-identical and the grasp records (frozen) need no gripper: it redraws the quality stage's
-//! own perturbations (same random stream, `quality::robust::robust_closure_with_hand`), and per
-//! sample first checks the hand, posed at the grasp's best approach and carried by the sample's
-//! perturbation, then closes the jaws from the hand's opening only where the hand got there.
+//! own perturbations (same random stream, `quality::robust::robust_closure_with_hand`): a
+//! sample succeeds with the hand when it succeeds in the quality stage (the jaws closing from
+//! the grasp set's width, as there) and the hand, posed at the grasp's best approach and carried
+//! by the sample's perturbation, reaches it without collision. So hand-aware P_F is never above
+//! P_F, and with the stored labels only the samples the hand misses need closing again.
 
 use rayon::prelude::*;
 
@@ -20,13 +22,18 @@ use crate::pipeline::stage::{Inputs, Needs, Provenance, Shape, Stage, StageError
 use crate::quality::WrenchParams;
 use crate::quality::robust::{self, RobustParams, Uncertainty};
 use crate::records::v2::{
-    ApproachParamsRecord, ApproachRecord, ApproachSetRecord, GraspRecord, ObjectRecord,
+    ApproachParamsRecord, ApproachRecord, ApproachSetRecord, GraspRecord, GraspSetRecord,
+    ObjectRecord, QualityParamsRecord,
 };
 use crate::sdf::{GridValues, SdfView};
 use crate::store::{ReadTx, Store, StoreError, WriteTx};
 
 /// Bump when the approach search or the hand-aware P_F changes.
-pub const APPROACH_ALGORITHM: u32 = 1;
+///
+/// 2: the hand-aware count closes the jaws as the quality stage does (from the grasp set's
+/// `max_width`, 1 closed them from the hand's opening), so it is the quality stage's count less
+/// the samples the hand does not reach.
+pub const APPROACH_ALGORITHM: u32 = 2;
 
 pub struct Approaches;
 
@@ -63,17 +70,25 @@ pub fn grasps_hash(grasps: &[GraspRecord]) -> [u8; 32] {
 
 /// The approaches of every grasp of one object. Grasps run in parallel, each a pure function of
 /// its geometry, the grid and its own random stream, so the result does not depend on threads.
+///
+/// The hand-aware count redraws the quality stage's samples and closes the jaws as it does
+/// (from the grasp set's `max_width`). When the set carries the quality stage's labels made with
+/// the same settings, each sample's closure is already counted there: only the samples the hand
+/// does not reach are closed again, to take them off. Otherwise every sample the hand reaches is
+/// closed. Both give the same count.
 pub fn approach_set<V: ?Sized + GridValues + Sync>(
     view: &SdfView<'_, V>,
     hand: &HandModel,
-    grasps: &[GraspRecord],
+    set: &GraspSetRecord,
     content_hash: &[u8; 32],
     torque_scale: Real,
     want: &ApproachParamsRecord,
 ) -> ApproachSetRecord {
+    let grasps = &set.grasps;
     let search =
         ApproachParams { angles: want.angles, margin: want.margin, standoff: want.standoff };
     let samples = HandSamples::new(hand, want.opening, &search);
+    let field = approach::BoundedGrid::new(*view, !samples.is_empty());
     let wrench = WrenchParams {
         cone_facets: want.facets.max(1) as usize,
         ..WrenchParams::new(Point3::origin(), torque_scale)
@@ -87,14 +102,20 @@ pub fn approach_set<V: ?Sized + GridValues + Sync>(
             sigma_friction: want.sigma_friction,
         },
         wrench,
-        gripper: crate::grasp::Gripper { max_width: want.opening },
+        gripper: crate::grasp::Gripper { max_width: set.params.max_width },
     };
+    let labels = set
+        .quality
+        .as_ref()
+        .filter(|q| labels_match(&q.params, want, torque_scale) && q.labels.len() == grasps.len())
+        .map(|q| &q.labels[..]);
     let approaches = grasps
         .par_iter()
-        .map(|g| {
+        .enumerate()
+        .map(|(n, g)| {
             let (center, axis) = (Vector3::from(g.center), Vector3::from(g.axis));
             let a =
-                approach::search(view, &samples, want.opening, &center, &axis, g.width, &search);
+                approach::search(&field, &samples, want.opening, &center, &axis, g.width, &search);
             let (mut hand_successes, hand_samples) = (0, want.samples);
             if let Some(best) = a.best
                 && want.samples > 0
@@ -104,7 +125,7 @@ pub fn approach_set<V: ?Sized + GridValues + Sync>(
                 let grasp = crate::grasp::Grasp { center: Point3::from(center), axis };
                 let mut rng = object_rng(want.seed, content_hash, "quality", g.id as u64);
                 let reaches = |p: &crate::grasp::Grasp, turn: &crate::math::Matrix3| {
-                    !samples.collides(view, &p.center, &(turn * rot), want.margin)
+                    !samples.collides(&field, &p.center, &(turn * rot), want.margin)
                 };
                 hand_successes = robust::robust_closure_with_hand(
                     view,
@@ -112,6 +133,7 @@ pub fn approach_set<V: ?Sized + GridValues + Sync>(
                     &robust_params,
                     &mut rng,
                     reaches,
+                    labels.map(|l| l[n].successes),
                 )
                 .0;
             }
@@ -131,6 +153,20 @@ pub fn approach_set<V: ?Sized + GridValues + Sync>(
         grasps_hash: grasps_hash(grasps),
         approaches,
     }
+}
+
+/// True when quality labels made with `q` drew and closed the same samples the hand-aware
+/// count of `want` draws (an object's torque scale included).
+fn labels_match(q: &QualityParamsRecord, want: &ApproachParamsRecord, torque_scale: Real) -> bool {
+    q.algorithm == super::quality::QUALITY_ALGORITHM
+        && q.samples == want.samples
+        && q.friction == want.friction
+        && q.facets == want.facets.max(1)
+        && q.sigma_translation == want.sigma_translation
+        && q.sigma_rotation == want.sigma_rotation
+        && q.sigma_friction == want.sigma_friction
+        && q.seed == want.seed
+        && q.torque_scale == torque_scale
 }
 
 impl Stage for Approaches {
@@ -185,7 +221,7 @@ impl Stage for Approaches {
     ) -> Result<ApproachSetRecord, StageError> {
         let set = input.grasps()?;
         let scale = super::quality::torque_scale(input.mesh()?);
-        Ok(approach_set(&input.sdf()?, hand, &set.grasps, &input.content_hash, scale, want))
+        Ok(approach_set(&input.sdf()?, hand, set, &input.content_hash, scale, want))
     }
     fn put(
         &self,
