@@ -114,20 +114,25 @@ pub fn stats(r: &ReadTx, exact: bool) -> Result<Stats, StoreError> {
     let mut stage_counts: BTreeMap<&'static str, usize> = BTreeMap::new();
     let (mut grasps, mut pf, mut best) = (0usize, Vec::new(), Vec::new());
     let mut record_bytes = [0u64; RECORD_TABLES.len()];
+    // Both tables are keyed by the object key: walk them side by side, one pass each.
+    let summaries = r.summary_records()?;
+    let mut next = summaries.into_iter().peekable();
     for o in &objects {
         *by_dataset.entry(o.dataset.clone()).or_default() += 1;
         *by_category.entry(o.category.clone().unwrap_or_else(|| "-".into())).or_default() += 1;
-        let rec = r.summary_record(&o.key)?.unwrap_or_default();
+        while next.next_if(|(k, _)| k.as_str() < o.key.as_str()).is_some() {}
+        let rec = next.next_if(|(k, _)| *k == o.key).map(|(_, r)| r).unwrap_or_default();
         for (i, (_, stage)) in RECORD_TABLES.iter().enumerate() {
             record_bytes[i] += rec.bytes_of(stage);
         }
-        let (s, values) = r.summary_with_pf(&o.key)?;
-        for st in &s.stages {
+        for st in rec.stage_names() {
             *stage_counts.entry(st).or_default() += 1;
         }
-        grasps += s.grasps.unwrap_or(0);
-        best.extend(s.best_pf);
-        pf.extend(values);
+        if rec.has("grasps") {
+            grasps += rec.grasps as usize;
+        }
+        best.extend(rec.pf.iter().copied().reduce(f64::max));
+        pf.extend(rec.pf);
     }
     // A model the file names but does not hold is `check`'s to report; stats still answers.
     let embedding_model = match super::stages::embedding::ModelSource::of_database(r) {

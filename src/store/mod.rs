@@ -667,6 +667,21 @@ impl ReadTx {
             .map_err(|e| StoreError::corrupt("summaries", key, e))
     }
 
+    /// Every stored summary, in key order: one pass over the table, for the questions asked of
+    /// every object at once (`stats`), where a lookup per key costs a tree descent each.
+    pub fn summary_records(&self) -> Result<Vec<(String, v2::SummaryRecord)>, StoreError> {
+        let Some(t) = open_optional(&self.txn, tables::SUMMARIES)? else { return Ok(Vec::new()) };
+        let mut out = Vec::with_capacity(t.len()? as usize);
+        for item in t.iter()? {
+            let (k, v) = item?;
+            let key = k.value();
+            let rec = records::from_bytes(v.value())
+                .map_err(|e| StoreError::corrupt("summaries", key, e))?;
+            out.push((key.to_string(), rec));
+        }
+        Ok(out)
+    }
+
     /// The summary `key`'s stored records call for, read from the records themselves (what
     /// `check` compares the stored summary with).
     pub fn summary_from_records(&self, key: &str) -> Result<v2::SummaryRecord, StoreError> {
