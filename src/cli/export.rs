@@ -109,44 +109,27 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         bail!("--min-pf must be between 0 and 1, not {x}");
     }
     let store = Store::open(db, Access::Read)?;
+    // csv and npz stream: each object is read, written and dropped in turn, so memory holds one
+    // object's records (and grid) plus npz's per-grasp tables, not the dataset. The folder
+    // formats take every object at once.
+    let streams = matches!(args.format, Format::Csv | Format::Npz);
     let sel = Selection {
         release: args.release.clone(),
         pattern: args.objects.clone(),
         min_pf: args.min_pf,
         with_sdf: args.sdf,
+        skip_mesh: streams,
     };
-    let objects = {
+    let objects = if streams {
+        Vec::new()
+    } else {
         let r = store.read()?;
         source::load(&r, &sel)?
     };
-    let grasps: usize = objects.iter().map(|o| o.grasps.len()).sum();
-    if objects.is_empty() {
-        let all = store.read()?.objects()?;
-        let hint = match &args.objects {
-            Some(p) => crate::keys::suggestion(p, all.iter().map(|o| o.key.as_str())),
-            None => String::new(),
-        };
-        bail!(
-            "nothing to export: {}{hint}; nothing was written",
-            match (&args.objects, &args.release) {
-                (Some(p), _) => format!("no object matches --objects {p:?}"),
-                (None, Some(r)) => format!("release {r} holds no object"),
-                (None, None) => format!("{} holds no object; `dexnet import` some", db.display()),
-            }
-        );
-    }
-    if grasps == 0 && args.format != Format::Mesh {
-        bail!(
-            "nothing to export: {}; nothing was written",
-            if let Some(x) = args.min_pf {
-                format!("no grasp of the {} objects has P_F at least {x}", objects.len())
-            } else {
-                format!(
-                    "none of the {} objects has grasps yet: run `dexnet build` first",
-                    objects.len()
-                )
-            }
-        );
+    let (mut n_objects, mut grasps) =
+        (objects.len(), objects.iter().map(|o| o.grasps.len()).sum::<usize>());
+    if !streams && let Some(e) = nothing_to_export(&store, db, args, n_objects, grasps)? {
+        return Err(e);
     }
     let opts = ExportOptions { pf_threshold: args.pf_threshold, ..ExportOptions::default() };
     let name = args
@@ -163,10 +146,25 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
                 let f = std::fs::File::create(&tmp)
                     .with_context(|| format!("cannot create {}", tmp.display()))?;
                 let mut w = BufWriter::new(f);
+                let r = store.read()?;
+                let mut count = |o: &ex::ExportObject| {
+                    n_objects += 1;
+                    grasps += o.grasps.len();
+                };
                 if args.format == Format::Csv {
-                    ex::csv::write_csv(&objects, &mut w)?;
+                    let mut csv = ex::csv::CsvWriter::new(&mut w)?;
+                    source::for_each(&r, &sel, |o| {
+                        count(&o);
+                        csv.write_object(&o).map_err(anyhow::Error::from)
+                    })?;
+                    csv.finish()?;
                 } else {
-                    ex::npz::write_npz(&objects, &mut w)?;
+                    let mut npz = ex::npz::NpzWriter::new(&mut w);
+                    source::for_each(&r, &sel, |o| {
+                        count(&o);
+                        npz.add(&o).map_err(anyhow::Error::from)
+                    })?;
+                    npz.finish()?;
                 }
                 w.flush()?;
                 w.get_ref().sync_all()?;
@@ -177,6 +175,14 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         }
         Ok(())
     })();
+    // A stream learns only at its end that there was nothing to write.
+    if result.is_ok()
+        && streams
+        && let Some(e) = nothing_to_export(&store, db, args, n_objects, grasps)?
+    {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(e);
+    }
     if let Err(e) = result {
         let _ = std::fs::remove_dir_all(&tmp);
         let _ = std::fs::remove_file(&tmp);
@@ -202,14 +208,49 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
         .with_context(|| format!("cannot move the export into {}", args.out.display()))?;
     if args.json {
         super::output::json(
-            &json!({"out": args.out.display().to_string(), "objects": objects.len(), "grasps": grasps}),
+            &json!({"out": args.out.display().to_string(), "objects": n_objects, "grasps": grasps}),
         )?;
     } else {
         super::output::lines(&format!(
-            "wrote {} objects, {grasps} grasps to {}\n",
-            objects.len(),
+            "wrote {n_objects} objects, {grasps} grasps to {}\n",
             args.out.display()
         ))?;
     }
     Ok(0)
+}
+
+/// Why an export of `n_objects` objects with `grasps` grasps writes nothing, if it does not.
+fn nothing_to_export(
+    store: &Store,
+    db: &Path,
+    args: &Args,
+    n_objects: usize,
+    grasps: usize,
+) -> anyhow::Result<Option<anyhow::Error>> {
+    if n_objects == 0 {
+        let all = store.read()?.objects()?;
+        let hint = match &args.objects {
+            Some(p) => crate::keys::suggestion(p, all.iter().map(|o| o.key.as_str())),
+            None => String::new(),
+        };
+        return Ok(Some(anyhow::anyhow!(
+            "nothing to export: {}{hint}; nothing was written",
+            match (&args.objects, &args.release) {
+                (Some(p), _) => format!("no object matches --objects {p:?}"),
+                (None, Some(r)) => format!("release {r} holds no object"),
+                (None, None) => format!("{} holds no object; `dexnet import` some", db.display()),
+            }
+        )));
+    }
+    if grasps == 0 && args.format != Format::Mesh {
+        return Ok(Some(anyhow::anyhow!(
+            "nothing to export: {}; nothing was written",
+            if let Some(x) = args.min_pf {
+                format!("no grasp of the {n_objects} objects has P_F at least {x}")
+            } else {
+                format!("none of the {n_objects} objects has grasps yet: run `dexnet build` first")
+            }
+        )));
+    }
+    Ok(None)
 }

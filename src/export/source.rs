@@ -17,6 +17,9 @@ pub struct Selection {
     pub min_pf: Option<f64>,
     /// Include SDF grids.
     pub with_sdf: bool,
+    /// Leave the meshes out (an empty mesh in each object): for the tables (csv, npz), which
+    /// write none, so a large export does not decode every mesh.
+    pub skip_mesh: bool,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -34,35 +37,50 @@ pub enum SourceError {
 
 /// The objects to export, in key order.
 pub fn load(r: &ReadTx, sel: &Selection) -> Result<Vec<ExportObject>, SourceError> {
-    let items: Vec<ObjectBytes> = match &sel.release {
+    let mut out = Vec::new();
+    for_each(r, sel, |o| {
+        out.push(o);
+        Ok::<(), SourceError>(())
+    })?;
+    Ok(out)
+}
+
+/// Hands each object to export to `f`, in key order, reading and decoding one at a time, so a
+/// writer that streams (csv, npz) holds one object's records and grid at once, not the dataset.
+pub fn for_each<E: From<SourceError>>(
+    r: &ReadTx,
+    sel: &Selection,
+    mut f: impl FnMut(ExportObject) -> Result<(), E>,
+) -> Result<(), E> {
+    match &sel.release {
         Some(name) => {
-            let rel = r.release(name)?.ok_or_else(|| SourceError::NoRelease(name.clone()))?;
+            let rel = r
+                .release(name)
+                .map_err(SourceError::from)?
+                .ok_or_else(|| SourceError::NoRelease(name.clone()))?;
             if sel.with_sdf && !rel.with_sdf {
-                return Err(SourceError::NoGrids(name.clone()));
+                return Err(SourceError::NoGrids(name.clone()).into());
             }
-            let mut v = Vec::new();
             for e in rel
                 .objects
                 .iter()
                 .filter(|e| sel.pattern.as_deref().is_none_or(|p| glob_match(p, &e.key)))
             {
-                v.push(r.release_object(&rel, e)?);
+                let b = r.release_object(&rel, e).map_err(SourceError::from)?;
+                f(convert(b, sel)?)?;
             }
-            v
         }
         None => {
-            let mut v = Vec::new();
-            for o in r.objects()? {
+            for o in r.objects().map_err(SourceError::from)? {
                 if sel.pattern.as_deref().is_none_or(|p| glob_match(p, &o.key))
-                    && let Some(b) = r.object_bytes(&o.key)?
+                    && let Some(b) = r.object_bytes(&o.key).map_err(SourceError::from)?
                 {
-                    v.push(b);
+                    f(convert(b, sel)?)?;
                 }
             }
-            v
         }
-    };
-    items.into_iter().map(|b| convert(b, sel)).collect()
+    }
+    Ok(())
 }
 
 fn corrupt(table: &'static str, key: &str, e: impl ToString) -> StoreError {
@@ -71,9 +89,13 @@ fn corrupt(table: &'static str, key: &str, e: impl ToString) -> StoreError {
 
 fn convert(b: ObjectBytes, sel: &Selection) -> Result<ExportObject, SourceError> {
     let key = b.record.key.clone();
-    let mesh = v1::MeshRecord::decode(&b.mesh, MAX_MESH_BYTES)
-        .and_then(v1::MeshRecord::into_mesh)
-        .map_err(|e| corrupt("meshes", &key, e))?;
+    let mesh = if sel.skip_mesh {
+        crate::mesh::TriMesh::new(Vec::new(), Vec::new())
+    } else {
+        v1::MeshRecord::decode(&b.mesh, MAX_MESH_BYTES)
+            .and_then(v1::MeshRecord::into_mesh)
+            .map_err(|e| corrupt("meshes", &key, e))?
+    };
     let mut grasps = Vec::new();
     let approaches: Option<v2::ApproachSetRecord> = match &b.approaches {
         Some(bytes) => {
@@ -84,16 +106,15 @@ fn convert(b: ObjectBytes, sel: &Selection) -> Result<ExportObject, SourceError>
     if let Some(bytes) = &b.grasps {
         let set: v1::GraspSetRecord =
             records::from_bytes(bytes).map_err(|e| corrupt("grasps", &key, e))?;
+        // Approaches describe this grasp set only if computed from the same grasps (hashed
+        // once per object, not per grasp).
+        let current = approaches.as_ref().filter(|a| {
+            a.approaches.len() == set.grasps.len()
+                && a.grasps_hash == v2::approach_grasps_hash(&set.grasps)
+        });
         for (i, g) in set.grasps.iter().enumerate() {
             let q = set.quality.as_ref().and_then(|q| q.labels.get(i));
-            // Approaches describe this grasp set only if computed from the same grasps.
-            let ap = approaches
-                .as_ref()
-                .filter(|a| {
-                    a.approaches.len() == set.grasps.len()
-                        && a.grasps_hash == v2::approach_grasps_hash(&set.grasps)
-                })
-                .map(|a| (&a.params, &a.approaches[i]));
+            let ap = current.map(|a| (&a.params, &a.approaches[i]));
             if let Some(min) = sel.min_pf
                 && q.is_none_or(|q| q.pf < min)
             {

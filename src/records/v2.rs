@@ -327,11 +327,15 @@ pub struct ApproachSetRecord {
 pub fn approach_grasps_hash(grasps: &[GraspRecord]) -> [u8; 32] {
     let mut h = blake3::Hasher::new();
     h.update(b"dexnet approach grasps v1\0");
+    // The same bytes as one update per field, gathered per grasp (BLAKE3's cost is per call).
+    let mut buf = Vec::with_capacity(60);
     for g in grasps {
-        h.update(&g.id.to_le_bytes());
+        buf.clear();
+        buf.extend_from_slice(&g.id.to_le_bytes());
         for x in g.center.iter().chain(&g.axis).chain(std::iter::once(&g.width)) {
-            h.update(&x.to_le_bytes());
+            buf.extend_from_slice(&x.to_le_bytes());
         }
+        h.update(&buf);
     }
     h.finalize().into()
 }

@@ -30,11 +30,15 @@ pub fn params_record(p: &DepthmapParams) -> FeatureParamsRecord {
 pub fn grasps_hash(grasps: &[GraspRecord]) -> [u8; 32] {
     let mut h = blake3::Hasher::new();
     h.update(b"dexnet grasps v1\0");
+    // The same bytes as one update per field, gathered per grasp (BLAKE3's cost is per call).
+    let mut buf = Vec::with_capacity(52);
     for g in grasps {
-        h.update(&g.id.to_le_bytes());
+        buf.clear();
+        buf.extend_from_slice(&g.id.to_le_bytes());
         for c in g.contacts.iter().flatten() {
-            h.update(&c.to_le_bytes());
+            buf.extend_from_slice(&c.to_le_bytes());
         }
+        h.update(&buf);
     }
     h.finalize().into()
 }
