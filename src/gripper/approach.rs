@@ -219,17 +219,35 @@ impl HandSamples {
         cap: Real,
         stop: Option<Real>,
     ) -> Real {
+        self.clearance_from(field, tcp, rot, cap, stop, 0).0
+    }
+
+    /// [`Self::clearance`] visiting face `first` before the others (which follow in order),
+    /// and the face at which a `stop` ended the walk, if one did. Whether the walk stops does
+    /// not depend on the order; where it stops, and so the value returned then, may.
+    fn clearance_from<F: Field + ?Sized>(
+        &self,
+        field: &F,
+        tcp: &Point3,
+        rot: &Matrix3,
+        cap: Real,
+        stop: Option<Real>,
+        first: usize,
+    ) -> (Real, Option<usize>) {
+        let first = first.min(self.faces.len().saturating_sub(1));
+        let order = std::iter::once(first).chain((0..self.faces.len()).filter(|&i| i != first));
         let mut walk = Walk { field, slack: field.slack(), best: cap, stop };
-        for f in &self.faces {
+        for i in order {
+            let f = &self.faces[i];
             let (du, dv) = (rot * f.du, rot * f.dv);
             let placed =
                 Placed { origin: tcp + rot * f.origin, du, dv, lu: du.norm(), lv: dv.norm() };
             let root = Block { u: [0, f.nu], v: [0, f.nv] };
             if walk.probe(&placed, &root).is_some_and(|d| walk.visit(&placed, root, d)) {
-                break;
+                return (walk.best, Some(i));
             }
         }
-        walk.best
+        (walk.best, None)
     }
 
     /// True when the hand, so placed, is closer than `margin` to the object somewhere.
@@ -241,6 +259,25 @@ impl HandSamples {
         margin: Real,
     ) -> bool {
         self.clearance(field, tcp, rot, margin, Some(margin)) < margin
+    }
+
+    /// [`Self::collides`], trying first the face `hint` names and, on a collision, leaving
+    /// there the face that collided: the perturbed poses of one grasp tend to hit the object
+    /// with the same face, and a colliding walk ends at its first close point. The answer is
+    /// the same in any order.
+    pub fn collides_hinted<F: Field + ?Sized>(
+        &self,
+        field: &F,
+        tcp: &Point3,
+        rot: &Matrix3,
+        margin: Real,
+        hint: &std::cell::Cell<usize>,
+    ) -> bool {
+        let (c, at) = self.clearance_from(field, tcp, rot, margin, Some(margin), hint.get());
+        if let Some(i) = at {
+            hint.set(i);
+        }
+        c < margin
     }
 }
 

@@ -124,8 +124,9 @@ pub fn approach_set<V: ?Sized + GridValues + Sync>(
                 let rot = approach::hand_rotation(&axis, &dir);
                 let grasp = crate::grasp::Grasp { center: Point3::from(center), axis };
                 let mut rng = object_rng(want.seed, content_hash, "quality", g.id as u64);
+                let hint = std::cell::Cell::new(0);
                 let reaches = |p: &crate::grasp::Grasp, turn: &crate::math::Matrix3| {
-                    !samples.collides(&field, &p.center, &(turn * rot), want.margin)
+                    !samples.collides_hinted(&field, &p.center, &(turn * rot), want.margin, &hint)
                 };
                 hand_successes = robust::robust_closure_with_hand(
                     view,
