@@ -574,29 +574,24 @@ mod tests {
         // grid's lower bound, and without it) against the reference that reads every hand point
         // at every angle: free means no point closer than the margin; the best is the largest
         // clearance capped at CLEARANCE_CAP, ties to the angle nearest 0.
-        use crate::pipeline::options::{BuildOptions, object_rng};
+        use rand::SeedableRng;
         let path = concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/meshes/mug_r04_h10.obj");
         let mesh = crate::mesh::import::obj::parse(&std::fs::read(path).unwrap()).unwrap();
         let can = crate::mesh::preprocess::canonicalize(&mesh, true).unwrap();
         let grid =
             crate::sdf::compute(&can.mesh, &crate::sdf::SdfParams { dim: 64, padding: 5 }).unwrap();
         let view = grid.view();
-        let opts = BuildOptions::default();
-        let mut rng = object_rng(0, &[0; 32], "grasps", 0);
-        let sampled = crate::grasp::antipodal::sample(
-            &can.mesh,
-            &view,
-            &opts.gripper,
-            &opts.sampler,
-            &mut rng,
-        );
+        let jaws = crate::grasp::Gripper::default();
+        let sampler = crate::grasp::antipodal::SamplerParams::default();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+        let sampled = crate::grasp::antipodal::sample(&can.mesh, &view, &jaws, &sampler, &mut rng);
         assert!(sampled.grasps.len() > 20);
         let bounded = BoundedGrid::new(view, true);
         let params = ApproachParams::default();
         let mut free_seen = 0;
         for name in ["panda", "robotiq-2f85", "yumi"] {
             let m = HandModel::shipped(name).unwrap();
-            let opening = m.opening(opts.gripper.max_width);
+            let opening = m.opening(jaws.max_width);
             let s = HandSamples::new(&m, opening, &params);
             let pts: Vec<Vector3> = s.points().collect();
             for g in sampled.grasps.iter().take(40) {

@@ -35,6 +35,10 @@ use crate::store::{ReadTx, Store, StoreError, WriteTx};
 /// the samples the hand does not reach.
 pub const APPROACH_ALGORITHM: u32 = 2;
 
+/// The ideal jaws' records (every angle free, no hand-aware P_F) are what algorithm 1 made, so
+/// they keep its number and stay current.
+const IDEAL_ALGORITHM: u32 = 1;
+
 pub struct Approaches;
 
 /// What the approach records of a build with `opts` depend on. The ideal jaws compute no
@@ -59,7 +63,7 @@ pub fn params(opts: &BuildOptions) -> ApproachParamsRecord {
         sigma_rotation: pick(q.uncertainty.sigma_rotation),
         sigma_friction: pick(q.uncertainty.sigma_friction),
         seed: if ideal { 0 } else { opts.seed },
-        algorithm: APPROACH_ALGORITHM,
+        algorithm: if ideal { IDEAL_ALGORITHM } else { APPROACH_ALGORITHM },
     }
 }
 
