@@ -186,6 +186,11 @@ pub fn run(db: &Path, args: &Args) -> anyhow::Result<i32> {
     if let Err(e) = result {
         let _ = std::fs::remove_dir_all(&tmp);
         let _ = std::fs::remove_file(&tmp);
+        // A stream reads as it writes: what reading found (no such release, a damaged record)
+        // is said as the reading said it, not as a failure to write.
+        if e.downcast_ref::<source::SourceError>().is_some() {
+            return Err(e);
+        }
         if super::is_disk_full(&e) {
             let folder = match args.out.parent() {
                 Some(p) if !p.as_os_str().is_empty() => p,
