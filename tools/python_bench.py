@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import atexit
+import shutil
 import tempfile
 import time
 from pathlib import Path
@@ -52,6 +54,8 @@ def main() -> None:
     keys = [o["key"] for o in db.objects() if o["grasps"]][: a.objects]
     with_sdf = [o["key"] for o in db.objects() if "sdf" in o["stages"]][: a.grids]
     tmp = Path(tempfile.mkdtemp())
+    # The HDF5 copy is as large as the data read (GBs for a big database): gone on any exit.
+    atexit.register(shutil.rmtree, tmp, ignore_errors=True)
     h5 = tmp / "same.h5"
     with h5py.File(h5, "w") as f:
         for k in keys:
