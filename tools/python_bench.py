@@ -18,9 +18,9 @@ The page caches are warm for both (the files were just written or read).
 from __future__ import annotations
 
 import argparse
-import statistics
 import atexit
 import shutil
+import statistics
 import tempfile
 import time
 from pathlib import Path
