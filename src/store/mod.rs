@@ -1062,7 +1062,7 @@ impl SdfGuard<'_> {
             .map_err(|e| StoreError::corrupt("sdf", &self.key, e))
     }
 
-    /// The decoded f32 grid (one copy out of the record; about 2-4 ms for 100^3).
+    /// The decoded f32 grid (one copy out of the record; about 1.4 ms for 100^3).
     pub fn grid(&self) -> Result<crate::sdf::SdfGrid, StoreError> {
         self.record()?.decode().map_err(|e| StoreError::corrupt("sdf", &self.key, e))
     }
