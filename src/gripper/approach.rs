@@ -234,8 +234,8 @@ impl HandSamples {
         stop: Option<Real>,
         first: usize,
     ) -> (Real, Option<usize>) {
-        let first = first.min(self.faces.len().saturating_sub(1));
-        let order = std::iter::once(first).chain((0..self.faces.len()).filter(|&i| i != first));
+        let n = self.faces.len();
+        let order = (first < n).then_some(first).into_iter().chain((0..n).filter(|&i| i != first));
         let mut walk = Walk { field, slack: field.slack(), best: cap, stop };
         for i in order {
             let f = &self.faces[i];
@@ -298,6 +298,13 @@ struct Placed {
     lv: Real,
 }
 
+/// What probing a block found: the exact distance at its centre and its half diagonal.
+#[derive(Clone, Copy)]
+struct Probe {
+    d: Real,
+    r: Real,
+}
+
 /// A block of points `u` in `[u0, u1)`, `v` in `[v0, v1)` of a face.
 #[derive(Clone, Copy)]
 struct Block {
@@ -325,12 +332,13 @@ impl<F: Field + ?Sized> Walk<'_, F> {
         (f.origin + f.du * cu + f.dv * cv, r)
     }
 
-    /// The exact distance at block `b`'s centre, or `None` when the field's lower bound there
-    /// already shows the block cannot lower `best` (nor, for a point, reach `stop`). `best`
-    /// only falls during a walk, so a block cleared now would be cleared at its visit too; and
-    /// the exact value is at least the bound, so it would have cleared it as well.
+    /// The exact distance at block `b`'s centre (with its half diagonal), or `None` when the
+    /// field's lower bound there already shows the block cannot lower `best` (nor, for a point,
+    /// reach `stop`). `best` only falls during a walk, so a block cleared now would be cleared
+    /// at its visit too; and the exact value is at least the bound, so it would have cleared it
+    /// as well.
     #[inline]
-    fn probe(&self, f: &Placed, b: &Block) -> Option<Real> {
+    fn probe(&self, f: &Placed, b: &Block) -> Option<Probe> {
         let (p, r) = Self::centre(f, b);
         if let Some(lb) = self.field.lower_bound(&p) {
             let clear = if b.is_leaf() {
@@ -342,21 +350,20 @@ impl<F: Field + ?Sized> Walk<'_, F> {
                 return None;
             }
         }
-        Some(self.field.distance(&p))
+        Some(Probe { d: self.field.distance(&p), r })
     }
 
-    /// Visits block `b` of face `f`, whose centre value `d` was probed; true to stop. Both
+    /// Visits block `b` of face `f`, whose centre was probed; true to stop. Both
     /// halves of a split block are probed before either is visited, so their two lookups are
     /// in flight together; the halves are then visited in order, each tested against the best
     /// value as it stands then, so the walk takes the path it would one block at a time.
-    fn visit(&mut self, f: &Placed, b: Block, d: Real) -> bool {
+    fn visit(&mut self, f: &Placed, b: Block, Probe { d, r }: Probe) -> bool {
         if b.is_leaf() {
             if d < self.best {
                 self.best = d;
             }
             return self.stop.is_some_and(|s| d < s);
         }
-        let (_, r) = Self::centre(f, &b);
         if d - r - self.slack >= self.best {
             return false;
         }
@@ -641,6 +648,11 @@ mod tests {
         let gs = HandSamples::new(&g, 0.1, &ApproachParams::default());
         let r = search(&f, &gs, 0.1, &Vector3::zeros(), &Vector3::x(), 0.09, &Default::default());
         assert_eq!((r.free_count(), r.best), (36, Some(0)));
+        // A hand without points has nothing to collide with, in any face order.
+        let rot = hand_rotation(&Vector3::x(), &Vector3::z());
+        assert!(!gs.collides(&f, &Point3::origin(), &rot, 0.002));
+        let hint = std::cell::Cell::new(3);
+        assert!(!gs.collides_hinted(&f, &Point3::origin(), &rot, 0.002, &hint));
     }
 
     #[test]

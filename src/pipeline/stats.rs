@@ -125,13 +125,12 @@ pub fn stats(r: &ReadTx, exact: bool) -> Result<Stats, StoreError> {
         for (i, (_, stage)) in RECORD_TABLES.iter().enumerate() {
             record_bytes[i] += rec.bytes_of(stage);
         }
-        for st in rec.stage_names() {
+        let s = crate::store::ObjectSummary::of(&rec);
+        for st in &s.stages {
             *stage_counts.entry(st).or_default() += 1;
         }
-        if rec.has("grasps") {
-            grasps += rec.grasps as usize;
-        }
-        best.extend(rec.pf.iter().copied().reduce(f64::max));
+        grasps += s.grasps.unwrap_or(0);
+        best.extend(s.best_pf);
         pf.extend(rec.pf);
     }
     // A model the file names but does not hold is `check`'s to report; stats still answers.

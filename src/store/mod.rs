@@ -158,6 +158,17 @@ pub struct ObjectSummary {
     pub best_pf: Option<f64>,
 }
 
+impl ObjectSummary {
+    /// What a stored summary record says.
+    pub fn of(rec: &v2::SummaryRecord) -> ObjectSummary {
+        ObjectSummary {
+            stages: rec.stage_names(),
+            grasps: rec.has("grasps").then_some(rec.grasps as usize),
+            best_pf: rec.pf.iter().copied().reduce(f64::max),
+        }
+    }
+}
+
 /// Metadata read from the `meta` table.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct MetaInfo {
@@ -634,28 +645,12 @@ impl ReadTx {
     /// The stages an object has, its grasp count and its best P_F, read in place (`ls` asks
     /// this for every object, so no grasp is copied).
     pub fn summary(&self, key: &str) -> Result<ObjectSummary, StoreError> {
-        Ok(self.summarize(key, false)?.0)
-    }
-
-    /// [`ReadTx::summary`] and the P_F of every labelled grasp (`stats`), from one read of the
-    /// grasp set.
-    pub fn summary_with_pf(&self, key: &str) -> Result<(ObjectSummary, Vec<f64>), StoreError> {
-        self.summarize(key, true)
+        Ok(ObjectSummary::of(&self.summary_record(key)?.unwrap_or_default()))
     }
 
     /// The stages this object has completed, in pipeline order.
     pub fn stages(&self, key: &str) -> Result<Vec<&'static str>, StoreError> {
-        Ok(self.summarize(key, false)?.0.stages)
-    }
-
-    fn summarize(&self, key: &str, keep_pf: bool) -> Result<(ObjectSummary, Vec<f64>), StoreError> {
-        let rec = self.summary_record(key)?.unwrap_or_default();
-        let out = ObjectSummary {
-            stages: rec.stage_names(),
-            grasps: rec.has("grasps").then_some(rec.grasps as usize),
-            best_pf: rec.pf.iter().copied().reduce(f64::max),
-        };
-        Ok((out, if keep_pf { rec.pf } else { Vec::new() }))
+        Ok(self.summary(key)?.stages)
     }
 
     /// The stored summary of `key` (`None` for a key with no object).
