@@ -29,7 +29,7 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 use crate::math::{Matrix3, Point3, Real, Vector3, tangent_basis};
-use crate::sdf::bound::LowerBound;
+use crate::sdf::bound::Bounds;
 use crate::sdf::{GridValues, SdfView};
 
 use super::{HandBox, HandModel};
@@ -55,9 +55,10 @@ pub trait Field {
     fn distance(&self, p: &Point3) -> Real;
     /// Largest overestimate of the distance anywhere (0 for an exact field).
     fn slack(&self) -> Real;
-    /// A lower bound of [`Self::distance`] that is cheaper to read, if the field has one: the
-    /// walk then skips the lookup wherever the bound already decides, with the same answer.
-    fn lower_bound(&self, _p: &Point3) -> Option<Real> {
+    /// A lower and an upper bound of [`Self::distance`] that are cheaper to read, if the field
+    /// has them: the walk then skips the lookup wherever a bound already decides, with the same
+    /// answer.
+    fn bounds(&self, _p: &Point3) -> Option<(Real, Real)> {
         None
     }
 }
@@ -72,20 +73,22 @@ impl<V: ?Sized + GridValues> Field for SdfView<'_, V> {
     }
 }
 
-/// A grid with its [`LowerBound`]: the same distances as the grid, read faster. Most of a hand
-/// walk's lookups only confirm that a block is far from the surface; the bound (a byte per
-/// 2^3 cells, resident in the L2 cache) answers those, and the grid's eight scattered values
-/// are read only where the answer is close. Results are identical to the plain grid's.
+/// A grid with its [`Bounds`]: the same distances as the grid, read faster. Most of a hand
+/// walk's lookups only confirm that a block is far from the surface (the lower bound answers
+/// those) or that it is too close to be cleared whole and must be split (the upper bound
+/// answers those); the bounds take two bytes per 2^3 cells, resident in the L2 cache, and the
+/// grid's eight scattered values are read only where neither decides. Results are identical to
+/// the plain grid's.
 pub struct BoundedGrid<'a, V: ?Sized + GridValues> {
     view: SdfView<'a, V>,
-    bound: Option<LowerBound>,
+    bounds: Option<Bounds>,
 }
 
 impl<'a, V: ?Sized + GridValues> BoundedGrid<'a, V> {
-    /// The grid with its bound, made now (one pass over the values) when `bound` is true, as it
-    /// is for any hand with points to walk; without it, the plain grid.
-    pub fn new(view: SdfView<'a, V>, bound: bool) -> Self {
-        BoundedGrid { view, bound: bound.then(|| LowerBound::new(&view)) }
+    /// The grid with its bounds, made now (one pass over the values) when `bounds` is true, as
+    /// it is for any hand with points to walk; without them, the plain grid.
+    pub fn new(view: SdfView<'a, V>, bounds: bool) -> Self {
+        BoundedGrid { view, bounds: bounds.then(|| Bounds::new(&view)) }
     }
 }
 
@@ -97,8 +100,8 @@ impl<V: ?Sized + GridValues> Field for BoundedGrid<'_, V> {
         self.view.slack()
     }
     #[inline]
-    fn lower_bound(&self, p: &Point3) -> Option<Real> {
-        self.bound.as_ref().map(|b| b.at(&self.view, p))
+    fn bounds(&self, p: &Point3) -> Option<(Real, Real)> {
+        self.bounds.as_ref().map(|b| b.at(&self.view, p))
     }
 }
 
@@ -298,11 +301,14 @@ struct Placed {
     lv: Real,
 }
 
-/// What probing a block found: the exact distance at its centre and its half diagonal.
+/// What probing a block found: its centre, its half diagonal, and the exact distance at the
+/// centre, unless the field's upper bound there (`hi`) showed that the block must be split.
 #[derive(Clone, Copy)]
 struct Probe {
-    d: Real,
+    p: Point3,
     r: Real,
+    d: Option<Real>,
+    hi: Real,
 }
 
 /// A block of points `u` in `[u0, u1)`, `v` in `[v0, v1)` of a face.
@@ -332,32 +338,48 @@ impl<F: Field + ?Sized> Walk<'_, F> {
         (f.origin + f.du * cu + f.dv * cv, r)
     }
 
-    /// The exact distance at block `b`'s centre (with its half diagonal), or `None` when the
+    /// Block `b`'s centre, half diagonal and exact distance at the centre, or `None` when the
     /// field's lower bound there already shows the block cannot lower `best` (nor, for a point,
     /// reach `stop`). `best` only falls during a walk, so a block cleared now would be cleared
     /// at its visit too; and the exact value is at least the bound, so it would have cleared it
-    /// as well.
+    /// as well. The exact distance is left out (`d: None`) when the upper bound shows that a
+    /// block of several points cannot be cleared whole now: the exact value, at most the bound,
+    /// would only have said to split it.
     #[inline]
     fn probe(&self, f: &Placed, b: &Block) -> Option<Probe> {
         let (p, r) = Self::centre(f, b);
-        if let Some(lb) = self.field.lower_bound(&p) {
-            let clear = if b.is_leaf() {
-                lb >= self.best && self.stop.is_none_or(|s| lb >= s)
+        let mut hi = Real::INFINITY;
+        if let Some((lo, up)) = self.field.bounds(&p) {
+            let leaf = b.is_leaf();
+            let clear = if leaf {
+                lo >= self.best && self.stop.is_none_or(|s| lo >= s)
             } else {
-                lb - r - self.slack >= self.best
+                lo - r - self.slack >= self.best
             };
             if clear {
                 return None;
             }
+            if !leaf && up - r - self.slack < self.best {
+                return Some(Probe { p, r, d: None, hi: up });
+            }
+            hi = up;
         }
-        Some(Probe { d: self.field.distance(&p), r })
+        Some(Probe { p, r, d: Some(self.field.distance(&p)), hi })
     }
 
     /// Visits block `b` of face `f`, whose centre was probed; true to stop. Both
     /// halves of a split block are probed before either is visited, so their two lookups are
     /// in flight together; the halves are then visited in order, each tested against the best
     /// value as it stands then, so the walk takes the path it would one block at a time.
-    fn visit(&mut self, f: &Placed, b: Block, Probe { d, r }: Probe) -> bool {
+    fn visit(&mut self, f: &Placed, b: Block, probe: Probe) -> bool {
+        let r = probe.r;
+        // `best` may have fallen since the probe: a block the upper bound said to split may be
+        // cleared whole now, which takes the exact value to tell.
+        let d = match probe.d {
+            Some(d) => d,
+            None if probe.hi - r - self.slack < self.best => Real::NEG_INFINITY,
+            None => self.field.distance(&probe.p),
+        };
         if b.is_leaf() {
             if d < self.best {
                 self.best = d;

@@ -143,10 +143,11 @@ pub fn robust_closure<V: ?Sized + GridValues, R: Rng>(
 /// always true the two agree sample for sample.
 ///
 /// `known`: [`robust_closure`]'s count for the same grasp, parameters and stream, when the
-/// caller has it (the quality stage's label). Then only the samples the hand does not reach
-/// are closed, and those that would have held are taken off `known`; without it, the samples
-/// the hand reaches are closed and counted. Both give the same answer; `reaches` runs for every
-/// sample either way, the closures for fewer with `known`.
+/// caller has it (the quality stage's label). Then only the smaller of the two groups is
+/// closed: the samples the hand misses (those that would have held are taken off `known`) or
+/// those it reaches (counted), each group until `known` of it hold; and with `known` 0 nothing
+/// runs. Without it, the samples the hand reaches are closed and counted. Every way gives the
+/// same answer; `reaches` runs for every sample unless `known` is 0.
 pub fn robust_closure_with_hand<V: ?Sized + GridValues, R: Rng>(
     sdf: &SdfView<'_, V>,
     grasp: &Grasp,
@@ -155,26 +156,46 @@ pub fn robust_closure_with_hand<V: ?Sized + GridValues, R: Rng>(
     reaches: impl Fn(&Grasp, &Matrix3) -> bool,
     known: Option<u32>,
 ) -> (u32, u32) {
+    let n = params.samples as u32;
+    // No sample holds: none can hold with the hand either, whatever it reaches.
+    if known == Some(0) {
+        return (0, n);
+    }
     let holds = |g: &Grasp, mu: Real| match close_jaws(sdf, g, &params.gripper) {
         Ok([a, b]) => super::grasp_force_closure(&a, &b, mu, &params.wrench).unwrap_or(false),
         Err(_) => false,
     };
-    let mut z = 0u32;
-    let mut lost = 0u32;
-    for _ in 0..params.samples {
-        let (g, mu, turn) = perturb_pose(grasp, params.friction, &params.uncertainty, rng);
-        let reached = reaches(&g, &turn);
-        match known {
-            Some(_) if !reached => lost += holds(&g, mu) as u32,
-            None if reached => z += holds(&g, mu) as u32,
-            _ => {}
+    let draws: Vec<(Grasp, Real, bool)> = (0..params.samples)
+        .map(|_| {
+            let (g, mu, turn) = perturb_pose(grasp, params.friction, &params.uncertainty, rng);
+            let reached = reaches(&g, &turn);
+            (g, mu, reached)
+        })
+        .collect();
+    let count = |reached: bool, most: u32| {
+        let mut z = 0;
+        for (g, mu, _) in draws.iter().filter(|d| d.2 == reached) {
+            if z >= most {
+                break;
+            }
+            z += holds(g, *mu) as u32;
         }
-    }
-    let z = match known {
-        Some(k) => k.saturating_sub(lost),
-        None => z,
+        z
     };
-    (z, params.samples as u32)
+    let z = match known {
+        // The known count splits into the samples the hand reaches and those it misses: close
+        // the smaller group (at most `k` of either can hold).
+        Some(k) => {
+            let missed = draws.iter().filter(|d| !d.2).count();
+            if 2 * missed <= draws.len() {
+                k.saturating_sub(count(false, k))
+            } else {
+                count(true, k)
+            }
+        }
+        None => count(true, n),
+    };
+    (z, n)
 }
 
 #[cfg(test)]

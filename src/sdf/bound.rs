@@ -1,15 +1,16 @@
-//! A small, cache-resident lower bound of a grid's values, for searches that mostly need to
-//! know that a point is *not* near the surface (the approach stage's hand walks).
+//! Small, cache-resident bounds of a grid's values, for searches that mostly need to know
+//! whether a point is near the surface or not (the approach stage's hand walks).
 //!
-//! The grid is cut into blocks of [`BLOCK`]^3 trilinear cells; each block keeps the floor of
-//! the smallest of its corner values, in units of `h / 2`, as an `i8` (saturated, so a value
-//! beyond the range still bounds from below). Any point's [`SdfView::value`] is a convex
-//! combination of its cell's eight corners (plus a non-negative distance outside the box), so
-//! it is at least its block's bound. A 100^3 grid's bound is 125 KB, against 4 MB of values:
-//! it stays in the L2 cache, and one byte answers what would otherwise take eight scattered
-//! loads and an interpolation. A caller that only compares the value with a threshold can
-//! skip the exact lookup whenever the bound already clears it, and gets exactly the answer the
-//! lookup would have given.
+//! The grid is cut into blocks of [`BLOCK`]^3 trilinear cells; each block keeps the floor of the
+//! smallest and the ceiling of the largest of its corner values, in units of `h / 2`, as two
+//! `i8` (saturated: a lower code beyond the range still bounds from below, and the top upper
+//! code means no bound). Any point's [`SdfView::value`] is a convex combination of its cell's
+//! eight corners, plus the point's distance to the box when it lies outside, so it lies between
+//! its block's two bounds (each plus that distance). A 100^3 grid's bounds take 250 KB, against
+//! 4 MB of values: they stay in the L2 cache, and a byte answers what would otherwise take
+//! eight scattered loads and an interpolation. A caller that only compares the value with a
+//! threshold can skip the exact lookup whenever a bound already decides the comparison, and
+//! gets exactly the answer the lookup would have given.
 
 use crate::math::{Point3, Real};
 
@@ -20,95 +21,133 @@ pub const BLOCK: usize = 2;
 /// Bound units per voxel (`i8` steps of half a voxel: -64 to +63.5 voxels).
 const STEPS: f64 = 2.0;
 
-/// Per-block lower bounds of an [`SdfView`]'s values.
+/// Per-block lower and upper bounds of an [`SdfView`]'s values.
 #[derive(Clone, Debug)]
-pub struct LowerBound {
+pub struct Bounds {
     /// Blocks along each axis: `ceil((dim - 1) / BLOCK)`.
     blocks: usize,
-    /// The bound of block `(a, b, c)` at `(a * blocks + b) * blocks + c`, in `h / STEPS`.
-    codes: Vec<i8>,
+    /// Block `(a, b, c)`'s lower and upper codes at `(a * blocks + b) * blocks + c`, in
+    /// `h / STEPS`.
+    codes: Vec<[i8; 2]>,
     /// Metres per code step.
     step: Real,
 }
 
-impl LowerBound {
+/// One block's running minimum and maximum; a NaN corner (a damaged grid, whose `value` is
+/// then `+inf`) makes the maximum `+inf`, and `min` skips it.
+#[derive(Clone, Copy)]
+struct Range {
+    lo: f32,
+    hi: f32,
+}
+
+impl Range {
+    const EMPTY: Range = Range { lo: f32::INFINITY, hi: f32::NEG_INFINITY };
+    #[inline]
+    fn add(self, v: f32) -> Range {
+        let hi = if v.is_nan() { f32::INFINITY } else { self.hi.max(v) };
+        Range { lo: self.lo.min(v), hi }
+    }
+    #[inline]
+    fn join(self, o: Range) -> Range {
+        Range { lo: self.lo.min(o.lo), hi: self.hi.max(o.hi) }
+    }
+}
+
+impl Bounds {
     /// The bounds of `view` (one pass over its values).
-    pub fn new<V: ?Sized + GridValues>(view: &SdfView<'_, V>) -> LowerBound {
+    pub fn new<V: ?Sized + GridValues>(view: &SdfView<'_, V>) -> Bounds {
         let d = view.dim() as usize;
         let cells = d - 1;
         let blocks = cells.div_ceil(BLOCK);
         let step = view.voxel_size() / STEPS;
-        // The minimum over each block's corner range [BLOCK a, BLOCK a + BLOCK] (clipped to
-        // the grid) along k, then j, then i: three separable passes of running minima.
+        // The range over each block's corner span [BLOCK a, BLOCK a + BLOCK] (clipped to the
+        // grid) along k, then j, then i: three separable passes.
         let span = |b: usize| (b * BLOCK, (b * BLOCK + BLOCK).min(cells));
         let values = view.values();
         // Pass 1: along k, every (i, j) row: d * d * blocks.
-        let mut along_k = vec![f32::INFINITY; d * d * blocks];
+        let mut along_k = vec![Range::EMPTY; d * d * blocks];
         for row in 0..d * d {
             for c in 0..blocks {
                 let (lo, hi) = span(c);
-                let mut m = f32::INFINITY;
+                let mut m = Range::EMPTY;
                 for k in lo..=hi {
-                    m = m.min(values.get(row * d + k));
+                    m = m.add(values.get(row * d + k));
                 }
                 along_k[row * blocks + c] = m;
             }
         }
         // Pass 2: along j: d * blocks * blocks.
-        let mut along_j = vec![f32::INFINITY; d * blocks * blocks];
+        let mut along_j = vec![Range::EMPTY; d * blocks * blocks];
         for i in 0..d {
             for b in 0..blocks {
                 let (lo, hi) = span(b);
                 for c in 0..blocks {
-                    let mut m = f32::INFINITY;
+                    let mut m = Range::EMPTY;
                     for j in lo..=hi {
-                        m = m.min(along_k[(i * d + j) * blocks + c]);
+                        m = m.join(along_k[(i * d + j) * blocks + c]);
                     }
                     along_j[(i * blocks + b) * blocks + c] = m;
                 }
             }
         }
         // Pass 3: along i, then the codes.
-        let mut codes = vec![0i8; blocks * blocks * blocks];
+        let mut codes = vec![[0i8; 2]; blocks * blocks * blocks];
         for a in 0..blocks {
             let (lo, hi) = span(a);
             for b in 0..blocks {
                 for c in 0..blocks {
-                    let mut m = f32::INFINITY;
+                    let mut m = Range::EMPTY;
                     for i in lo..=hi {
-                        m = m.min(along_j[(i * blocks + b) * blocks + c]);
+                        m = m.join(along_j[(i * blocks + b) * blocks + c]);
                     }
-                    codes[(a * blocks + b) * blocks + c] = code(m as Real, step);
+                    codes[(a * blocks + b) * blocks + c] =
+                        [lower_code(m.lo as Real, step), upper_code(m.hi as Real, step)];
                 }
             }
         }
-        LowerBound { blocks, codes, step }
+        Bounds { blocks, codes, step }
     }
 
-    /// A lower bound of `view.value(p)` (`view` being the grid this was made from): `+inf` for
-    /// a non-finite point, as the value is.
+    /// A lower and an upper bound of `view.value(p)` (`view` being the grid this was made
+    /// from): both `+inf` for a non-finite point, as the value is.
     #[inline]
-    pub fn at<V: ?Sized + GridValues>(&self, view: &SdfView<'_, V>, p: &Point3) -> Real {
+    pub fn at<V: ?Sized + GridValues>(&self, view: &SdfView<'_, V>, p: &Point3) -> (Real, Real) {
         if !(p.x.is_finite() && p.y.is_finite() && p.z.is_finite()) {
-            return Real::INFINITY;
+            return (Real::INFINITY, Real::INFINITY);
         }
-        let base = view.cell_of(p);
+        let (base, outside) = view.cell_and_outside(p);
         let b = |a: usize| (base[a] / BLOCK).min(self.blocks - 1);
         let i = (b(0) * self.blocks + b(1)) * self.blocks + b(2);
-        self.codes.get(i).map_or(Real::NEG_INFINITY, |&c| c as Real * self.step)
+        match self.codes.get(i) {
+            Some(&[lo, hi]) => {
+                let hi = if hi == i8::MAX { Real::INFINITY } else { hi as Real * self.step };
+                (lo as Real * self.step + outside, hi + outside)
+            }
+            None => (Real::NEG_INFINITY, Real::INFINITY),
+        }
     }
 }
 
 /// The largest code whose value is at most `m` (saturated into `i8`), kept a millionth of a step
-/// below `m` so that the interpolation's rounding (far smaller) cannot fall under it. A cell
-/// with a NaN corner (a damaged grid) has `value` `+inf`, and `min` skips NaN, so `m` is never
-/// NaN from a grid; the arm is there for completeness.
-fn code(m: Real, step: Real) -> i8 {
+/// below `m` so that the interpolation's rounding (far smaller) cannot fall under it. `min`
+/// skips NaN, so `m` is never NaN from a grid; the arm is there for completeness.
+fn lower_code(m: Real, step: Real) -> i8 {
     if m.is_nan() {
         return i8::MAX;
     }
     let q = (m / step - 1e-6).floor();
     q.clamp(i8::MIN as Real, i8::MAX as Real) as i8
+}
+
+/// The smallest code whose value is at least `m`, a millionth of a step above it; `i8::MAX`
+/// (no bound) for anything from 63 steps up, `+inf` and NaN included.
+fn upper_code(m: Real, step: Real) -> i8 {
+    let q = (m / step + 1e-6).ceil();
+    if !(q < i8::MAX as Real) {
+        return i8::MAX;
+    }
+    q.max(i8::MIN as Real) as i8
 }
 
 #[cfg(test)]
@@ -134,7 +173,7 @@ mod tests {
             }
         }
         let view = SdfView::new(d as u32, o, h, &v[..]).unwrap();
-        let lb = LowerBound::new(&view);
+        let bounds = Bounds::new(&view);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         let mut worst_gap: f64 = 0.0;
         for _ in 0..200_000 {
@@ -143,22 +182,29 @@ mod tests {
                 rng.random_range(-0.7..0.7),
                 rng.random_range(-0.7..0.7),
             );
-            let (b, x) = (lb.at(&view, &p), view.value(&p));
-            assert!(b <= x, "{p:?}: bound {b} over value {x}");
-            if x.abs() < 0.05 && p.coords.abs().max() < 0.5 {
-                worst_gap = worst_gap.max(x - b);
-            }
+            let ((b, t), x) = (bounds.at(&view, &p), view.value(&p));
+            assert!(b <= x, "{p:?}: lower bound {b} over value {x}");
+            assert!(t >= x, "{p:?}: upper bound {t} under value {x}");
+            // Everywhere, outside the box too (both bounds carry the distance to it).
+            worst_gap = worst_gap.max(x - b).max(t - x);
         }
         // A block spans 2 cells (diagonal 2 sqrt 3 h) plus a code step and the safety step.
         assert!(worst_gap < (2.0 * 3f64.sqrt() + 1.0) * h, "{worst_gap}");
-        assert_eq!(lb.at(&view, &Point3::new(f64::NAN, 0.0, 0.0)), f64::INFINITY);
+        let nan = bounds.at(&view, &Point3::new(f64::NAN, 0.0, 0.0));
+        assert_eq!(nan, (f64::INFINITY, f64::INFINITY));
     }
 
     #[test]
-    fn far_values_saturate_downward_and_nan_is_no_bound() {
-        assert_eq!(code(1e9, 0.001), i8::MAX);
-        assert_eq!(code(-1e9, 0.001), i8::MIN);
-        assert!((code(0.0105, 0.001) as f64) * 0.001 <= 0.0105);
-        assert_eq!(code(f64::NAN, 0.001), i8::MAX);
+    fn far_values_saturate_outward_and_nan_is_no_bound() {
+        assert_eq!(lower_code(1e9, 0.001), i8::MAX);
+        assert_eq!(lower_code(-1e9, 0.001), i8::MIN);
+        assert!((lower_code(0.0105, 0.001) as f64) * 0.001 <= 0.0105);
+        assert_eq!(lower_code(f64::NAN, 0.001), i8::MAX);
+        assert_eq!(upper_code(1e9, 0.001), i8::MAX);
+        assert_eq!(upper_code(f64::INFINITY, 0.001), i8::MAX);
+        assert_eq!(upper_code(f64::NAN, 0.001), i8::MAX);
+        assert_eq!(upper_code(-1e9, 0.001), i8::MIN);
+        assert!((upper_code(0.0105, 0.001) as f64) * 0.001 >= 0.0105);
+        assert!((upper_code(-0.0105, 0.001) as f64) * 0.001 >= -0.0105);
     }
 }

@@ -175,10 +175,13 @@ impl<'a, V: ?Sized + GridValues> SdfView<'a, V> {
         self.values.get((i * d + j) * d + k)
     }
 
-    /// The trilinear cell (its lowest corner) [`Self::value`] reads for a finite `p`.
+    /// The trilinear cell (its lowest corner) [`Self::value`] reads for a finite `p`, and the
+    /// distance from `p` to the box (0 inside), which [`Self::value`] adds to the value at the
+    /// clamped point.
     #[inline]
-    pub(crate) fn cell_of(&self, p: &Point3) -> [usize; 3] {
-        self.locate(p).0
+    pub(crate) fn cell_and_outside(&self, p: &Point3) -> ([usize; 3], Real) {
+        let (base, _, off, outside) = self.locate(p);
+        (base, if outside { off.norm() } else { 0.0 })
     }
 
     /// Grid coordinates of `p`, clamped into the box, and the clamping offset `p - q` (metres).
