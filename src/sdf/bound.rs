@@ -3,8 +3,8 @@
 //!
 //! The grid is cut into blocks of [`BLOCK`]^3 trilinear cells; each block keeps the floor of the
 //! smallest and the ceiling of the largest of its corner values, in units of `h / 2`, as two
-//! `i8` (saturated: a lower code beyond the range still bounds from below, and the top upper
-//! code means no bound). Any point's [`SdfView::value`] is a convex combination of its cell's
+//! `i8` (saturated: a lower code past the top and an upper code past the bottom still bound,
+//! so the bottom lower code and the top upper code mean no bound). Any point's [`SdfView::value`] is a convex combination of its cell's
 //! eight corners, plus the point's distance to the box when it lies outside, so it lies between
 //! its block's two bounds (each plus that distance). A 100^3 grid's bounds take 250 KB, against
 //! 4 MB of values: they stay in the L2 cache, and a byte answers what would otherwise take
@@ -121,8 +121,9 @@ impl Bounds {
         let i = (b(0) * self.blocks + b(1)) * self.blocks + b(2);
         match self.codes.get(i) {
             Some(&[lo, hi]) => {
+                let lo = if lo == i8::MIN { Real::NEG_INFINITY } else { lo as Real * self.step };
                 let hi = if hi == i8::MAX { Real::INFINITY } else { hi as Real * self.step };
-                (lo as Real * self.step + outside, hi + outside)
+                (lo + outside, hi + outside)
             }
             None => (Real::NEG_INFINITY, Real::INFINITY),
         }
@@ -192,6 +193,37 @@ mod tests {
         assert!(worst_gap < (2.0 * 3f64.sqrt() + 1.0) * h, "{worst_gap}");
         let nan = bounds.at(&view, &Point3::new(f64::NAN, 0.0, 0.0));
         assert_eq!(nan, (f64::INFINITY, f64::INFINITY));
+    }
+
+    #[test]
+    fn deep_inside_the_range_ends_the_lower_bound_is_none() {
+        // A sphere of radius 0.45 on a 161^3 grid (h = 1/160): its centre is 72 voxels deep,
+        // past the lower codes' -64: there the bound must say nothing rather than -64 voxels.
+        let d = 161usize;
+        let h = 1.0 / (d - 1) as f64;
+        let o = [-0.5; 3];
+        let mut v = vec![0f32; d * d * d];
+        for i in 0..d {
+            for j in 0..d {
+                for k in 0..d {
+                    let p = Vector3::new(i as f64, j as f64, k as f64) * h + Vector3::from(o);
+                    v[(i * d + j) * d + k] = (p.norm() - 0.45) as f32;
+                }
+            }
+        }
+        let view = SdfView::new(d as u32, o, h, &v[..]).unwrap();
+        let bounds = Bounds::new(&view);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
+        for _ in 0..20_000 {
+            let p = Point3::new(
+                rng.random_range(-0.1..0.1),
+                rng.random_range(-0.1..0.1),
+                rng.random_range(-0.1..0.1),
+            );
+            let ((b, t), x) = (bounds.at(&view, &p), view.value(&p));
+            assert!(b <= x && x <= t, "{p:?}: {b} <= {x} <= {t}");
+        }
+        assert_eq!(bounds.at(&view, &Point3::origin()).0, f64::NEG_INFINITY);
     }
 
     #[test]
