@@ -302,7 +302,8 @@ struct Placed {
 }
 
 /// What probing a block found: its centre, its half diagonal, and the exact distance at the
-/// centre, unless the field's upper bound there (`hi`) showed that the block must be split.
+/// centre, unless the field's upper bound there (`hi`, read only then) showed that the block
+/// must be split.
 #[derive(Clone, Copy)]
 struct Probe {
     p: Point3,
@@ -348,7 +349,6 @@ impl<F: Field + ?Sized> Walk<'_, F> {
     #[inline]
     fn probe(&self, f: &Placed, b: &Block) -> Option<Probe> {
         let (p, r) = Self::centre(f, b);
-        let mut hi = Real::INFINITY;
         if let Some((lo, up)) = self.field.bounds(&p) {
             let leaf = b.is_leaf();
             let clear = if leaf {
@@ -362,9 +362,8 @@ impl<F: Field + ?Sized> Walk<'_, F> {
             if !leaf && up - r - self.slack < self.best {
                 return Some(Probe { p, r, d: None, hi: up });
             }
-            hi = up;
         }
-        Some(Probe { p, r, d: Some(self.field.distance(&p)), hi })
+        Some(Probe { p, r, d: Some(self.field.distance(&p)), hi: Real::INFINITY })
     }
 
     /// Visits block `b` of face `f`, whose centre was probed; true to stop. Both

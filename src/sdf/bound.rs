@@ -157,32 +157,42 @@ mod tests {
     use crate::math::Vector3;
     use rand::{RngExt, SeedableRng};
 
-    #[test]
-    fn the_bound_never_exceeds_the_value_and_is_tight_near_the_surface() {
-        // A sphere of radius 0.3 on a 41^3 grid over [-0.5, 0.5]^3 (h = 0.025), probed at
-        // random points inside and outside the box.
-        let d = 41usize;
+    /// The signed distance to a sphere of `radius` about the origin on a `d^3` grid over
+    /// `[-0.5, 0.5]^3`, and the grid's voxel size.
+    fn sphere(d: usize, radius: f64) -> (Vec<f32>, f64) {
         let h = 1.0 / (d - 1) as f64;
-        let o = [-0.5; 3];
         let mut v = vec![0f32; d * d * d];
         for i in 0..d {
             for j in 0..d {
                 for k in 0..d {
-                    let p = Vector3::new(i as f64, j as f64, k as f64) * h + Vector3::from(o);
-                    v[(i * d + j) * d + k] = (p.norm() - 0.3) as f32;
+                    let p = Vector3::new(i as f64, j as f64, k as f64) * h - Vector3::repeat(0.5);
+                    v[(i * d + j) * d + k] = (p.norm() - radius) as f32;
                 }
             }
         }
-        let view = SdfView::new(d as u32, o, h, &v[..]).unwrap();
+        (v, h)
+    }
+
+    /// A uniform point in `[-half, half]^3`.
+    fn random_point(rng: &mut rand_chacha::ChaCha8Rng, half: f64) -> Point3 {
+        Point3::new(
+            rng.random_range(-half..half),
+            rng.random_range(-half..half),
+            rng.random_range(-half..half),
+        )
+    }
+
+    #[test]
+    fn the_bound_never_exceeds_the_value_and_is_tight_near_the_surface() {
+        // A sphere of radius 0.3 on a 41^3 grid over [-0.5, 0.5]^3 (h = 0.025), probed at
+        // random points inside and outside the box.
+        let (v, h) = sphere(41, 0.3);
+        let view = SdfView::new(41, [-0.5; 3], h, &v[..]).unwrap();
         let bounds = Bounds::new(&view);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         let mut worst_gap: f64 = 0.0;
         for _ in 0..200_000 {
-            let p = Point3::new(
-                rng.random_range(-0.7..0.7),
-                rng.random_range(-0.7..0.7),
-                rng.random_range(-0.7..0.7),
-            );
+            let p = random_point(&mut rng, 0.7);
             let ((b, t), x) = (bounds.at(&view, &p), view.value(&p));
             assert!(b <= x, "{p:?}: lower bound {b} over value {x}");
             assert!(t >= x, "{p:?}: upper bound {t} under value {x}");
@@ -199,27 +209,12 @@ mod tests {
     fn deep_inside_the_range_ends_the_lower_bound_is_none() {
         // A sphere of radius 0.45 on a 161^3 grid (h = 1/160): its centre is 72 voxels deep,
         // past the lower codes' -64: there the bound must say nothing rather than -64 voxels.
-        let d = 161usize;
-        let h = 1.0 / (d - 1) as f64;
-        let o = [-0.5; 3];
-        let mut v = vec![0f32; d * d * d];
-        for i in 0..d {
-            for j in 0..d {
-                for k in 0..d {
-                    let p = Vector3::new(i as f64, j as f64, k as f64) * h + Vector3::from(o);
-                    v[(i * d + j) * d + k] = (p.norm() - 0.45) as f32;
-                }
-            }
-        }
-        let view = SdfView::new(d as u32, o, h, &v[..]).unwrap();
+        let (v, h) = sphere(161, 0.45);
+        let view = SdfView::new(161, [-0.5; 3], h, &v[..]).unwrap();
         let bounds = Bounds::new(&view);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
         for _ in 0..20_000 {
-            let p = Point3::new(
-                rng.random_range(-0.1..0.1),
-                rng.random_range(-0.1..0.1),
-                rng.random_range(-0.1..0.1),
-            );
+            let p = random_point(&mut rng, 0.1);
             let ((b, t), x) = (bounds.at(&view, &p), view.value(&p));
             assert!(b <= x && x <= t, "{p:?}: {b} <= {x} <= {t}");
         }
