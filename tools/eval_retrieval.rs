@@ -37,7 +37,7 @@ use std::time::Instant;
 use dexnet::embed::descriptor::{D2Params, d2};
 use dexnet::embed::model::{CnnModel, EARLIER_MODELS};
 use dexnet::embed::pca::Pca;
-use dexnet::embed::render::{ViewParams, render_views};
+use dexnet::embed::render::{ViewParams, Views, render_views};
 use dexnet::embed::{EMBED_DIM, model::max_pool};
 use dexnet::mesh::import::{Format, parse};
 use dexnet::mesh::preprocess::canonicalize;
@@ -130,19 +130,29 @@ fn embed_object(
     let mesh = parse(&bytes, format).map_err(|e| format!("{}: {e}", path.display()))?;
     let mesh = canonicalize(&mesh, false).map_err(|e| format!("{}: {e}", path.display()))?.mesh;
     *secs_pre += t.elapsed().as_secs_f64();
-    let t = Instant::now();
-    let views = render_views(&mesh, params);
-    let secs_views = t.elapsed().as_secs_f64();
+    // Each model reads views of its own size: render once per size (the first model's is timed).
+    let mut rendered: Vec<(usize, Views, f64)> = Vec::new();
     let mut pooled = Vec::with_capacity(models.len());
     let mut secs_cnn = 0.0;
     for (i, model) in models.iter_mut().enumerate() {
+        let size = model.view_size();
+        let at = match rendered.iter().position(|r| r.0 == size) {
+            Some(at) => at,
+            None => {
+                let t = Instant::now();
+                let views = render_views(&mesh, &ViewParams { size, ..*params });
+                rendered.push((size, views, t.elapsed().as_secs_f64()));
+                rendered.len() - 1
+            }
+        };
         let t = Instant::now();
-        let per_view = model.view_features(&views).map_err(|e| e.to_string())?;
+        let per_view = model.view_features(&rendered[at].1).map_err(|e| e.to_string())?;
         pooled.push(max_pool(&per_view, model.feature_dim()));
         if i == 0 {
             secs_cnn = t.elapsed().as_secs_f64();
         }
     }
+    let secs_views = rendered.first().map_or(0.0, |r| r.2);
     let t = Instant::now();
     let d2 = d2(&mesh, &D2Params::default());
     let secs_d2 = t.elapsed().as_secs_f64();
@@ -256,13 +266,11 @@ fn run() -> Result<(), String> {
         models.push(CnnModel::load(p).map_err(|e| e.to_string())?);
     }
     let params = ViewParams { size: models[0].view_size(), ..ViewParams::default() };
-    let names: Vec<String> = models.iter().map(|m| format!("{} ({})", m.name(), m.id())).collect();
-    println!(
-        "models: {}; views {}x{}, {threads} thread(s)",
-        names.join(", "),
-        params.size,
-        params.size
-    );
+    let names: Vec<String> = models
+        .iter()
+        .map(|m| format!("{} ({}, views {}x{})", m.name(), m.id(), m.view_size(), m.view_size()))
+        .collect();
+    println!("models: {}; {threads} thread(s)", names.join(", "));
 
     if let Some(corpus) = corpus {
         if fold_models.len() < 2 {

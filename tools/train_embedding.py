@@ -4,11 +4,12 @@
 The views come from dexnet itself: this script writes a mesh list and runs the `embed_views`
 example (tools/embed_views.rs), which canonicalises each mesh and renders its 50 depth views
 exactly as `dexnet` does, into a .npy file (cached under `.cache-train/`, keyed by the list and
-the rendering options). A small CNN maps one 32x32 view to a 128-d non-negative feature vector;
+the rendering options). A small CNN maps one view (32x32 by default, `--size S` for S x S: dexnet
+renders at whatever size the model's input asks for) to a 128-d non-negative feature vector;
 during training the features of an object's views are max-pooled (as the embedding does) and a
 linear layer classifies the category, beside an optional supervised-contrastive term on the
 normalised pooled features. Only the per-view CNN is exported: input `views` float32
-[batch, 1, 32, 32], output `features` float32 [batch, 128], batch dynamic.
+[batch, 1, S, S], output `features` float32 [batch, 128], batch dynamic.
 
 Data (issue 17, item 5): the categorised meshes of ../shared/corpus (sources `infomr`,
 `labeled_psb`, `shapenet_subset` and `gibson`, every category with at least 2 members; the
@@ -142,7 +143,7 @@ def psb_items(meshes, ids):
 
 
 def render(items, augment, seed, max_angle, views_cmd, cache):
-    """uint8 [len(items), augment, 50, 32, 32] views rendered by dexnet, cached by content."""
+    """uint8 [len(items), augment, 50, SIZE, SIZE] views rendered by dexnet, cached by content."""
     text = "".join(it["path"] + "\t0\n" for it in items)
     tag = hashlib.sha1(("%s|%d|%d|%g|%d" % (text, augment, seed, max_angle, SIZE)).encode()).hexdigest()[:16]
     os.makedirs(cache, exist_ok=True)
@@ -169,6 +170,11 @@ def build_net(torch, arch):
         layers = [*block(1, 16), nn.MaxPool2d(2), *block(16, 32), nn.MaxPool2d(2), *block(32, 64), nn.MaxPool2d(2),
                   *block(64, 64)]
         last = 64
+    elif arch == "v1x2":
+        # v1 with one more conv and pooling in front, for views of twice the side (64 -> 32 -> ... -> 4).
+        layers = [*block(1, 16), nn.MaxPool2d(2), *block(16, 16), nn.MaxPool2d(2), *block(16, 32), nn.MaxPool2d(2),
+                  *block(32, 64), nn.MaxPool2d(2), *block(64, 64)]
+        last = 64
     elif arch == "deep":
         # Two convs per scale, 16-16, 32-32, 64-64, then 64 (10.3 M multiply-adds per view).
         layers = [*block(1, 16), *block(16, 16), nn.MaxPool2d(2), *block(16, 32), *block(32, 32), nn.MaxPool2d(2),
@@ -180,19 +186,23 @@ def build_net(torch, arch):
         last = 128
     else:
         raise SystemExit("unknown --arch %s" % arch)
+    pools = sum(isinstance(m, nn.MaxPool2d) for m in layers)
+    side = SIZE >> pools
+    if side < 1 or side << pools != SIZE:
+        raise SystemExit("--size %d does not divide by the %d poolings of --arch %s" % (SIZE, pools, arch))
 
     class ViewNet(nn.Module):
-        """One view [B, 1, 32, 32] -> [B, 128] non-negative features."""
+        """One view [B, 1, SIZE, SIZE] -> [B, 128] non-negative features."""
 
         def __init__(self):
             super().__init__()
-            self.body = nn.Sequential(*layers, nn.Flatten(), nn.Linear(last * 4 * 4, FEATURES), nn.ReLU())
+            self.body = nn.Sequential(*layers, nn.Flatten(), nn.Linear(last * side * side, FEATURES), nn.ReLU())
 
         def forward(self, x):
             return self.body(x)
 
     class MultiView(nn.Module):
-        """[N, V, 1, 32, 32] -> (pooled features, class logits), max-pooling like the embedding."""
+        """[N, V, 1, SIZE, SIZE] -> (pooled features, class logits), max-pooling like the embedding."""
 
         def __init__(self, classes):
             super().__init__()
@@ -251,7 +261,9 @@ def main():
                     help="train on the corpus only and report 1-NN retrieval on the 92 PSB training models")
     ap.add_argument("--no-psb", action="store_true", help="leave the PSB training half out of training")
     ap.add_argument("--epochs", type=int, default=20)
-    ap.add_argument("--arch", default="v1", choices=["v1", "deep", "wide"])
+    ap.add_argument("--arch", default="v1", choices=["v1", "v1x2", "deep", "wide"])
+    ap.add_argument("--size", type=int, default=32, help="side of the rendered views in pixels (dexnet renders at "
+                    "the model's input size)")
     ap.add_argument("--augment", type=int, default=8, help="copies of each training mesh (copy 0 unrotated)")
     ap.add_argument("--max-angle", type=float, default=20.0)
     ap.add_argument("--copies", type=int, default=None, help="train on the first N copies only (default: all)")
@@ -268,7 +280,10 @@ def main():
                     help="command that renders views (default: cargo run --release --example embed_views --)")
     ap.add_argument("--cache", default=os.path.join(REPO, ".cache-train"))
     ap.add_argument("--out", default=None, help="ONNX file to write (none: no export)")
+    ap.add_argument("--save-val", default=None, help="with --val: write the final pooled validation features (.npy)")
     args = ap.parse_args()
+    global SIZE
+    SIZE = args.size
 
     import torch
 
@@ -335,8 +350,14 @@ def main():
     def report(epoch):
         if not val:
             return
-        acc = loo_1nn_pca(pooled(val), [universe[i]["label"] for i in val])
-        print("epoch %3d val 1-NN (PSB training half, %d models) %.3f" % (epoch, len(val), acc), flush=True)
+        f = pooled(val)
+        labels = [universe[i]["label"] for i in val]
+        acc = loo_1nn_pca(f, labels)
+        unit = loo_1nn_pca(f / np.maximum(np.linalg.norm(f, axis=1, keepdims=True), 1e-12), labels)
+        print("epoch %3d val 1-NN (PSB training half, %d models) %.3f (L2-normalised before the PCA: %.3f)" %
+              (epoch, len(val), acc, unit), flush=True)
+        if args.save_val and epoch == args.epochs:
+            np.save(args.save_val, f)
 
     t0 = time.time()
     for epoch in range(args.epochs):
@@ -375,7 +396,8 @@ def main():
                       dynamo=False)
     import onnx
     model = onnx.load(args.out)
-    model.doc_string = "dexnet MV-CNN view features: views float32 [batch,1,32,32] -> features float32 [batch,128]"
+    model.doc_string = "dexnet MV-CNN view features: views float32 [batch,1,%d,%d] -> features float32 [batch,128]" % (
+        SIZE, SIZE)
     onnx.save(model, args.out)
 
     # Check ONNX Runtime agrees with torch on real views.
