@@ -8,9 +8,9 @@
 //! ```
 //!
 //! Every model of `DIR/psb/classification.cla` (default `../shared/meshes`) is parsed,
-//! canonicalised as a synthetic mesh, rendered into its 50 views, passed through each CNN (by
-//! default the shipped model and the earlier shipped ones; `--model`, repeated, names others)
-//! and max-pooled; its D2 descriptor is computed from the same canonical mesh. For each evaluated
+//! canonicalised as a synthetic mesh, rendered into its 50 views (at each model's input size),
+//! passed through each CNN (by default the shipped model and the earlier shipped ones; `--model`,
+//! repeated, names others) and max-pooled; its D2 descriptor is computed from the same canonical mesh. For each evaluated
 //! set, a PCA to 100 dimensions is fitted on that set's pooled features (as the database fits it
 //! on its own objects), and each object's nearest other object by Euclidean distance votes its
 //! category. Sets:

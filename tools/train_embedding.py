@@ -275,6 +275,8 @@ def main():
     ap.add_argument("--supcon", type=float, default=0.5, help="weight of the supervised-contrastive term")
     ap.add_argument("--temperature", type=float, default=0.1)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--render-seed", type=int, default=None,
+                    help="seed of the rotated copies (default: --seed), to vary the training alone")
     ap.add_argument("--eval-every", type=int, default=5)
     ap.add_argument("--views-cmd", default=None,
                     help="command that renders views (default: cargo run --release --example embed_views --)")
@@ -300,7 +302,8 @@ def main():
     # One rendering of everything that may be trained on, shared by every run.
     universe = corpus + psb
     t0 = time.time()
-    x_all = render(universe, args.augment, args.seed, args.max_angle, views_cmd, args.cache)
+    render_seed = args.seed if args.render_seed is None else args.render_seed
+    x_all = render(universe, args.augment, render_seed, args.max_angle, views_cmd, args.cache)
     print("views %s in %.1f s" % (x_all.shape, time.time() - t0), flush=True)
     if args.render_only:
         return
